@@ -448,7 +448,7 @@ def _extent(centers: np.ndarray, radii: np.ndarray) -> float:
     """``max_{i,j} |r_i - r_j| + a_i + a_j`` (i = j included), chunked to bound memory."""
     best = 2.0 * float(radii.max())
     m = len(radii)
-    chunk = max(1, 2_000_000 // max(m, 1))
+    chunk = max(1, 250_000 // max(m, 1))
     for s in range(0, m, chunk):
         d = np.linalg.norm(centers[s : s + chunk, None, :] - centers[None, :, :], axis=2)
         best = max(best, float((d + radii[s : s + chunk, None] + radii[None, :]).max()))
@@ -485,7 +485,9 @@ class Template:
     -----
     Mass properties are per unit density (mass = volume).  They are exact (``volume_error ==
     com_error == 0``) when no three spheres overlap pairwise; otherwise they are a randomised
-    QMC estimate with one standard error reported.
+    QMC estimate with one standard error reported.  The estimate depends only on the centres
+    relative to their mean, so it is translation invariant and re-building a template from its
+    own (re-centred) :attr:`centers` reproduces them to round-off.
     """
 
     __slots__ = (

@@ -287,6 +287,16 @@ def test_qmc_deterministic_and_seeded(triple_geometry):
     assert other.volume != a.volume
 
 
+def test_qmc_translation_invariant_and_idempotent(triple_geometry):
+    c, r = triple_geometry[:2]
+    t = Template(c, r, n_samples=2048)
+    moved = Template(c + [7.0, -3.0, 11.0], r, n_samples=2048)
+    again = Template(t.centers, t.radii, n_samples=2048)
+    for u in (moved, again):
+        np.testing.assert_allclose(u.centers, t.centers, rtol=0, atol=1e-13)
+        assert u.volume == pytest.approx(t.volume, rel=1e-13)
+
+
 def test_recentred_com_is_origin_independently(triple_geometry):
     for t in (rod(3, spacing=0.6), tetrapod(2), Template(*triple_geometry[:2])):
         V, g, _ = ref_properties(t.centers, t.radii, n=600)
