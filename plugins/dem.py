@@ -1,0 +1,702 @@
+"""Shared DEM formulas and the engine-independent half of every DEM exporter and reader.
+
+Both the LIGGGHTS and the YADE plugin use this module, so the two runs of one scene share
+
+* the contact-time formulas and the time step (:func:`rayleigh_time`, :func:`hertz_contact_time`,
+  :func:`time_step`), with the stability refusal;
+* the *species*: which template at which scale, how many bodies of each (:func:`species_plan`);
+  a fixed-size component is one species, a size distribution is represented by
+  ``settings.size_bins`` discrete sizes;
+* the mass properties passed to the programs (:func:`mass_properties`), from the template's
+  exact union volume and inertia (never from a Monte Carlo estimate of the programs);
+* the insertion geometry (:func:`insertion_plan`) and the energy bound used to detect blow-ups;
+* the read-back (:func:`assemble_packing`): bodies regrouped, unwrapped across periodic
+  boundaries, centre of mass and orientation found by a Kabsch fit to the template, rigidity
+  checked, lost bodies and overlaps above the bound reported as :class:`~plugins.base.BlowUp`.
+
+Units: scene quantities are in scene length units; everything handed to a program is SI
+(lengths times ``scene.length_unit``).  Functions say which they take.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .base import BlowUp, DEMSettings, EngineError, MAX_DT_FRACTION, UnstableSettingsError
+
+__all__ = [
+    "GRAVITY",
+    "rayleigh_time",
+    "hertz_contact_time",
+    "Species",
+    "species_plan",
+    "mass_properties",
+    "InsertionPlan",
+    "insertion_plan",
+    "time_step",
+    "random_quaternions",
+    "quat_to_matrix",
+    "matrix_to_quat",
+    "random_placement",
+    "rain_sequence",
+    "assemble_packing",
+    "overlap_stats",
+]
+
+#: Standard gravity, m/s**2, pointing along -z in every engine.
+GRAVITY = 9.81
+
+
+# ----------------------------------------------------------------------------- formulas
+def rayleigh_time(radius: float, density: float, youngs_modulus: float, poisson_ratio: float) -> float:
+    """Rayleigh time of a sphere, s: ``pi r sqrt(rho / G) / (0.1631 nu + 0.8766)``,
+    ``G = E / (2 (1 + nu))``.  All arguments SI."""
+    if not (radius > 0 and density > 0 and youngs_modulus > 0):
+        raise ValueError("radius, density and Young's modulus must be positive")
+    g = youngs_modulus / (2.0 * (1.0 + poisson_ratio))
+    return math.pi * radius * math.sqrt(density / g) / (0.1631 * poisson_ratio + 0.8766)
+
+
+def hertz_contact_time(radius: float, density: float, youngs_modulus: float, poisson_ratio: float,
+                       velocity: float) -> float:
+    """Duration of an elastic Hertz impact of two equal spheres, s.
+
+    ``t_H = 2.868 (m*^2 / (R* E*^2 v))^(1/5)`` with ``m* = m/2``, ``R* = r/2``,
+    ``E* = E / (2 (1 - nu^2))`` and ``v`` the normal impact speed.  All arguments SI.
+    """
+    if velocity <= 0:
+        return math.inf
+    m = density * 4.0 / 3.0 * math.pi * radius**3
+    m_eff, r_eff = m / 2.0, radius / 2.0
+    e_eff = youngs_modulus / (2.0 * (1.0 - poisson_ratio**2))
+    return 2.868 * (m_eff**2 / (r_eff * e_eff**2 * velocity)) ** 0.2
+
+
+# ------------------------------------------------------------------------------ species
+@dataclass(frozen=True)
+class Species:
+    """One kind of body in a DEM run: a scene component at one scale.
+
+    ``index`` is 0-based; LIGGGHTS atom type and multisphere type are ``index + 1``.
+    """
+
+    index: int
+    component: int
+    scale: float
+    count: int
+    template: object = field(repr=False, compare=False, hash=False)
+
+    def centers(self, length_unit: float = 1.0) -> np.ndarray:
+        return np.asarray(self.template.centers) * self.scale * length_unit
+
+    def radii(self, length_unit: float = 1.0) -> np.ndarray:
+        return np.asarray(self.template.radii) * self.scale * length_unit
+
+    @property
+    def volume(self) -> float:
+        """Union volume, scene units**3."""
+        return float(self.template.volume) * self.scale**3
+
+    @property
+    def bounding_radius(self) -> float:
+        return float(self.template.bounding_radius) * self.scale
+
+    @property
+    def n_spheres(self) -> int:
+        return int(self.template.n_spheres)
+
+    @property
+    def is_sphere(self) -> bool:
+        return bool(self.template.is_sphere)
+
+
+def _largest_remainder(total: int, fractions: np.ndarray) -> np.ndarray:
+    raw = total * np.asarray(fractions, dtype=float)
+    out = np.floor(raw).astype(int)
+    rest = total - int(out.sum())
+    if rest > 0:
+        order = np.argsort(-(raw - out), kind="stable")
+        out[order[:rest]] += 1
+    return out
+
+
+def _sample_scales(size, n: int, rng: np.random.Generator) -> np.ndarray:
+    if size.kind == "fixed":
+        return np.ones(n)
+    if size.kind == "uniform":
+        return rng.uniform(1.0 - size.width, 1.0 + size.width, n)
+    z = rng.standard_normal(n)
+    while np.any(np.abs(z) > 4.0):
+        bad = np.abs(z) > 4.0
+        z[bad] = rng.standard_normal(int(bad.sum()))
+    return np.exp(size.sigma * z)
+
+
+def species_plan(scene, settings: DEMSettings | None = None):
+    """Species of a DEM run and the species of every body, in insertion order.
+
+    Returns
+    -------
+    species : list of Species
+    body_species : (N,) int array
+        Species index of each body (a deterministic shuffle seeded by the scene), used by
+        engines that place bodies themselves (YADE); LIGGGHTS only uses the counts.
+    info : dict
+        How size distributions were discretised (recorded in the metadata).
+    """
+    settings = settings or DEMSettings()
+    seed = settings.engine_seed(scene)
+    counts = _largest_remainder(scene.count, scene.fractions)
+    species: list[Species] = []
+    info = {"components": []}
+    for ci, (comp, n) in enumerate(zip(scene.components, counts)):
+        if n == 0:
+            continue
+        if comp.size.kind == "fixed":
+            species.append(Species(len(species), ci, 1.0, int(n), comp.template))
+            info["components"].append({"component": ci, "kind": "fixed", "count": int(n)})
+            continue
+        rng = np.random.default_rng([seed, 0x5CA1E, ci])
+        s = np.sort(_sample_scales(comp.size, int(n), rng))
+        nb = min(settings.size_bins, int(n))
+        bins = np.array_split(s, nb)
+        reps = []
+        for b in bins:
+            scale = float(np.mean(b**3) ** (1.0 / 3.0))
+            species.append(Species(len(species), ci, scale, len(b), comp.template))
+            reps.append([scale, len(b), float(b.min()), float(b.max())])
+        info["components"].append({"component": ci, "kind": comp.size.kind, "count": int(n),
+                                   "bins": reps, "note": "equal-count bins at the volume-mean scale"})
+    rng = np.random.default_rng([seed, 0xB0D1E5])
+    body_species = np.repeat(np.arange(len(species)), [sp.count for sp in species])
+    body_species = rng.permutation(body_species)
+    return species, body_species, info
+
+
+def mass_properties(sp: Species, density: float, length_unit: float) -> tuple[float, np.ndarray]:
+    """Mass (kg) and inertia tensor about the centre of mass in the template frame (kg m²) of
+    one body of species ``sp``, from the template's union volume and inertia."""
+    s = sp.scale * length_unit
+    mass = density * float(sp.template.volume) * s**3
+    inertia = density * np.asarray(sp.template.inertia, dtype=float) * s**5
+    return mass, inertia
+
+
+# ------------------------------------------------------------------------------ geometry
+def _supported_walls(scene):
+    """Axis-aligned walls only: returns list of (axis, offset, sign) in scene units."""
+    out = []
+    for w in scene.all_walls():
+        n = np.asarray(w.normal)
+        ax = int(np.argmax(np.abs(n)))
+        if abs(abs(n[ax]) - 1.0) > 1e-12:
+            raise EngineError(f"wall with normal {tuple(n)} is not axis-aligned: the DEM exporters "
+                              "support axis-aligned planar walls only")
+        sign = 1.0 if n[ax] > 0 else -1.0
+        out.append((ax, sign * w.offset, sign))   # plane coordinate x[ax] = sign*offset
+    return out
+
+
+@dataclass
+class InsertionPlan:
+    """Where bodies enter, scene units (except the SI energy bound)."""
+
+    mode: str
+    xy_lo: tuple
+    xy_hi: tuple
+    cylinder: tuple | None       # (cx, cy, R) of the container, or None
+    base_top: float              # top of the floor / fixed spheres
+    z_lo: float                  # lowest centre height of an inserted body
+    z_hi: float                  # highest centre height of an inserted body
+    region: tuple                # (x0, x1, y0, y1, z0, z1): region holding whole bodies
+    bed_estimate: float          # expected bed top
+    domain_top: float            # top of the simulation box
+    rain_rate: float | None      # bodies per second
+    rain_interval: float | None  # s between two entering bodies
+    fall_height: float           # largest fall height of a centre, scene units
+    impact_velocity: float       # m/s, largest expected impact speed
+    energy_bound: float          # J: potential energy released + initial kinetic energy (bound)
+    ke_ref: float                # J: N m g d, the kinetic-energy scale of the settle test
+    mean_mass: float             # kg
+    ref_size: float              # m, volume-equivalent diameter of the mean body
+    wall_axes: list = field(default_factory=list)
+
+    def to_dict(self) -> dict:
+        from dataclasses import asdict
+        return asdict(self)
+
+
+def insertion_plan(scene, settings: DEMSettings, species: list[Species]) -> InsertionPlan:
+    L = scene.length_unit
+    rho = scene.material.density
+    walls = _supported_walls(scene)
+    rb = max(sp.bounding_radius for sp in species)
+    lx, ly = scene.base
+    lo = [0.0, 0.0]
+    hi = [lx, ly]
+    for ax in (0, 1):
+        if not scene.periodic[ax]:
+            lo[ax] = rb
+            hi[ax] = scene.base[ax] - rb
+    for ax, coord, sign in walls:
+        if ax < 2:
+            if sign > 0:
+                lo[ax] = max(lo[ax], coord + rb)
+            else:
+                hi[ax] = min(hi[ax], coord - rb)
+    cyl = None
+    if scene.container == "cylinder":
+        cx, cy, R = scene.cylinder
+        cyl = (cx, cy, R)
+        lo = [max(lo[0], cx - R + rb), max(lo[1], cy - R + rb)]
+        hi = [min(hi[0], cx + R - rb), min(hi[1], cy + R - rb)]
+    if hi[0] <= lo[0] or hi[1] <= lo[1]:
+        raise EngineError(f"the container is too narrow for bodies of bounding radius {rb:g}")
+    area = (hi[0] - lo[0]) * (hi[1] - lo[1])
+    if cyl is not None:
+        area = math.pi * max(cyl[2] - rb, 1e-12) ** 2
+    fixed_top = float(np.max(scene.fixed_centers[:, 2] + scene.fixed_radii)) if len(scene.fixed_radii) else 0.0
+    if scene.container == "cylinder":
+        # the cylinder's spheres are walls, not a floor: bodies start above the floor
+        fixed_top = 0.0
+    base_top = fixed_top
+    floors = [coord for ax, coord, sign in walls if ax == 2 and sign > 0]
+    if floors:
+        base_top = max(base_top, max(floors))
+    counts = np.array([sp.count for sp in species], dtype=float)
+    vols = np.array([sp.volume for sp in species])
+    bvols = np.array([4.0 / 3.0 * math.pi * sp.bounding_radius**3 for sp in species])
+    total_vol = float((counts * vols).sum())
+    bed = base_top + total_vol / (area * 0.40)
+    z_lo = base_top + 1.05 * rb + 0.05 * rb
+    if settings.insertion == "batch":
+        height = float((counts * bvols).sum()) / (settings.insert_fraction * area)
+        z_hi = z_lo + max(height, 0.0)
+        rain_rate = rain_interval = None
+    else:
+        z_lo = bed + 2.0 * rb
+        z_hi = z_lo + 0.5 * rb
+        rain_rate = settings.rain_rate or scene.count / 0.5
+        rain_interval = 1.0 / rain_rate
+    region = (lo[0] - rb, hi[0] + rb, lo[1] - rb, hi[1] + rb, z_lo - rb, z_hi + rb)
+    domain_top = max(z_hi, bed) + 4.0 * rb
+    fall = z_hi - base_top
+    v_imp = math.sqrt(settings.insert_velocity**2 + 2.0 * GRAVITY * fall * L)
+    masses = np.array([rho * v * L**3 for v in vols])
+    mean_mass = float((counts * masses).sum() / counts.sum())
+    energy = float((counts * masses).sum() * (GRAVITY * (z_hi + rb) * L + 0.5 * settings.insert_velocity**2))
+    ref_size = float((6.0 / math.pi * total_vol / counts.sum()) ** (1.0 / 3.0)) * L
+    ke_ref = float(counts.sum() * mean_mass * GRAVITY * ref_size)
+    return InsertionPlan(settings.insertion, tuple(lo), tuple(hi), cyl, base_top, z_lo, z_hi, region, bed,
+                         domain_top, rain_rate, rain_interval, fall, v_imp, energy, ke_ref, mean_mass, ref_size,
+                         [list(w) for w in walls])
+
+
+def time_step(scene, settings: DEMSettings, species: list[Species], plan: InsertionPlan) -> dict:
+    """The time step (s) and the numbers it was derived from; refuses unstable settings.
+
+    Raises
+    ------
+    UnstableSettingsError
+        ``dt_fraction`` above :data:`~plugins.base.MAX_DT_FRACTION`, or a step that leaves fewer
+        than ``settings.min_steps_per_contact`` steps in the Hertz contact time of the
+        hardest expected impact.
+    """
+    m = scene.material
+    L = scene.length_unit
+    r_min = min(float(np.min(sp.radii())) for sp in species)
+    if len(scene.fixed_radii):
+        r_min = min(r_min, float(np.min(scene.fixed_radii)))
+    r_si = r_min * L
+    t_r = rayleigh_time(r_si, m.density, m.youngs_modulus, m.poisson_ratio)
+    if settings.dt_fraction > MAX_DT_FRACTION:
+        raise UnstableSettingsError(
+            f"time step {settings.dt_fraction:g} T_R = {settings.dt_fraction * t_r:.3e} s is above the "
+            f"stability limit {MAX_DT_FRACTION:g} T_R = {MAX_DT_FRACTION * t_r:.3e} s (Rayleigh time "
+            f"T_R = {t_r:.3e} s of the smallest sphere, r = {r_si:.3e} m, E = {m.youngs_modulus:.3e} Pa)")
+    dt = settings.dt_fraction * t_r
+    t_h = hertz_contact_time(r_si, m.density, m.youngs_modulus, m.poisson_ratio, plan.impact_velocity)
+    steps = t_h / dt
+    if steps < settings.min_steps_per_contact:
+        raise UnstableSettingsError(
+            f"time step {dt:.3e} s ({settings.dt_fraction:g} T_R) resolves the Hertz contact time "
+            f"{t_h:.3e} s of an impact at {plan.impact_velocity:.3g} m/s with only {steps:.1f} steps "
+            f"(need >= {settings.min_steps_per_contact:g}); lower dt_fraction or the fall height")
+    return {"dt": dt, "rayleigh_time": t_r, "dt_fraction": settings.dt_fraction, "r_min": r_si,
+            "hertz_time": t_h, "impact_velocity": plan.impact_velocity, "steps_per_contact": steps}
+
+
+# ------------------------------------------------------------------------------ rotations
+def random_quaternions(n: int, rng: np.random.Generator) -> np.ndarray:
+    """Uniformly distributed unit quaternions ``(w, x, y, z)`` (Shoemake)."""
+    u1, u2, u3 = rng.random((3, n))
+    a, b = np.sqrt(1.0 - u1), np.sqrt(u1)
+    q = np.column_stack([a * np.sin(2 * np.pi * u2), a * np.cos(2 * np.pi * u2),
+                         b * np.sin(2 * np.pi * u3), b * np.cos(2 * np.pi * u3)])
+    q = q[:, [3, 0, 1, 2]]
+    q *= np.where(q[:, :1] < 0, -1.0, 1.0)
+    return q
+
+
+def quat_to_matrix(q: np.ndarray) -> np.ndarray:
+    """(..., 4) quaternions (w, x, y, z) → (..., 3, 3) rotation matrices."""
+    q = np.asarray(q, dtype=float)
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    w, x, y, z = np.moveaxis(q, -1, 0)
+    return np.stack([
+        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
+    ], -2)
+
+
+def matrix_to_quat(r: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) rotation matrices → (..., 4) unit quaternions (w, x, y, z), ``w >= 0``."""
+    r = np.asarray(r, dtype=float)
+    shp = r.shape[:-2]
+    r = r.reshape(-1, 3, 3)
+    # symmetric 4x4 (Bar-Itzhack): the eigenvector of the largest eigenvalue is the quaternion
+    k = np.empty((len(r), 4, 4))
+    rxx, rxy, rxz = r[:, 0, 0], r[:, 0, 1], r[:, 0, 2]
+    ryx, ryy, ryz = r[:, 1, 0], r[:, 1, 1], r[:, 1, 2]
+    rzx, rzy, rzz = r[:, 2, 0], r[:, 2, 1], r[:, 2, 2]
+    k[:, 0, 0] = rxx + ryy + rzz
+    k[:, 0, 1] = k[:, 1, 0] = rzy - ryz
+    k[:, 0, 2] = k[:, 2, 0] = rxz - rzx
+    k[:, 0, 3] = k[:, 3, 0] = ryx - rxy
+    k[:, 1, 1] = rxx - ryy - rzz
+    k[:, 1, 2] = k[:, 2, 1] = rxy + ryx
+    k[:, 1, 3] = k[:, 3, 1] = rxz + rzx
+    k[:, 2, 2] = ryy - rxx - rzz
+    k[:, 2, 3] = k[:, 3, 2] = ryz + rzy
+    k[:, 3, 3] = rzz - rxx - ryy
+    w, v = np.linalg.eigh(k / 3.0)
+    q = v[:, :, -1]
+    q *= np.where(q[:, :1] < 0, -1.0, 1.0)
+    return q.reshape(shp + (4,))
+
+
+# ------------------------------------------------------------------------------ placement
+def random_placement(scene, plan: InsertionPlan, species: list[Species], body_species: np.ndarray,
+                     rng: np.random.Generator, max_tries: int = 2000):
+    """Random non-overlapping centres (bounding spheres) and uniform random orientations for a
+    batch insertion, scene units.  Raises :class:`EngineError` when the region is too small."""
+    n = len(body_species)
+    rb = np.array([species[s].bounding_radius for s in body_species])
+    pos = np.empty((n, 3))
+    per = scene.periodic
+    box = np.array(scene.base)
+    lo = np.array([plan.xy_lo[0], plan.xy_lo[1], plan.z_lo])
+    hi = np.array([plan.xy_hi[0], plan.xy_hi[1], plan.z_hi])
+    # bin grid for neighbour search
+    cell = 2.0 * rb.max()
+    placed = 0
+    grid: dict = {}
+    nbin = np.maximum(1, np.floor(box / cell).astype(int))
+
+    def key(p):
+        kx = int(np.floor(p[0] / cell)) % nbin[0] if per[0] else int(np.floor(p[0] / cell))
+        ky = int(np.floor(p[1] / cell)) % nbin[1] if per[1] else int(np.floor(p[1] / cell))
+        return kx, ky, int(np.floor(p[2] / cell))
+
+    for i in range(n):
+        ok = False
+        for _ in range(max_tries):
+            p = lo + rng.random(3) * (hi - lo)
+            if plan.cylinder is not None:
+                cx, cy, R = plan.cylinder
+                if math.hypot(p[0] - cx, p[1] - cy) > R - rb[i]:
+                    continue
+            kx, ky, kz = key(p)
+            clash = False
+            for dx in (-1, 0, 1):
+                for dy in (-1, 0, 1):
+                    for dz in (-1, 0, 1):
+                        gx, gy = kx + dx, ky + dy
+                        if per[0]:
+                            gx %= nbin[0]
+                        if per[1]:
+                            gy %= nbin[1]
+                        for j in grid.get((gx, gy, kz + dz), ()):
+                            d = pos[j] - p
+                            for ax in (0, 1):
+                                if per[ax]:
+                                    d[ax] -= box[ax] * np.round(d[ax] / box[ax])
+                            if d @ d < (rb[i] + rb[j]) ** 2:
+                                clash = True
+                                break
+                        if clash:
+                            break
+                    if clash:
+                        break
+                if clash:
+                    break
+            if not clash:
+                ok = True
+                break
+        if not ok:
+            raise EngineError(f"could not place body {i} of {n} without overlap in the insertion region "
+                              f"(z {plan.z_lo:.3g}..{plan.z_hi:.3g}); lower insert_fraction")
+        pos[i] = p
+        grid.setdefault(key(p), []).append(i)
+        placed += 1
+    quats = random_quaternions(n, rng)
+    return pos, quats
+
+
+def rain_sequence(scene, plan: InsertionPlan, species: list[Species], body_species: np.ndarray,
+                  rng: np.random.Generator, insert_velocity: float, max_tries: int = 5000):
+    """Entry positions for ``insertion="rain"``: one body every ``plan.rain_interval`` s at the
+    top of the rain layer, at an (x, y) that does not overlap the bodies entered earlier, which
+    are assumed in free fall (true above the bed).  Scene units; returns centres, quaternions
+    and entry times (s)."""
+    n = len(body_species)
+    L = scene.length_unit
+    rb = np.array([species[s].bounding_radius for s in body_species])
+    box = np.array(scene.base)
+    pos = np.empty((n, 3))
+    times = np.arange(n) * plan.rain_interval
+    for i in range(n):
+        for _ in range(max_tries):
+            p = np.array([plan.xy_lo[0] + rng.random() * (plan.xy_hi[0] - plan.xy_lo[0]),
+                          plan.xy_lo[1] + rng.random() * (plan.xy_hi[1] - plan.xy_lo[1]), plan.z_hi])
+            if plan.cylinder is not None:
+                cx, cy, R = plan.cylinder
+                if math.hypot(p[0] - cx, p[1] - cy) > R - rb[i]:
+                    continue
+            clash = False
+            j = i - 1
+            while j >= 0:
+                dt = times[i] - times[j]
+                zj = plan.z_hi - (insert_velocity * dt + 0.5 * GRAVITY * dt * dt) / L
+                if zj < p[2] - 4.0 * rb.max():
+                    break
+                d = np.array([pos[j, 0] - p[0], pos[j, 1] - p[1], zj - p[2]])
+                for ax in (0, 1):
+                    if scene.periodic[ax]:
+                        d[ax] -= box[ax] * np.round(d[ax] / box[ax])
+                if d @ d < (rb[i] + rb[j]) ** 2 * 1.1:
+                    clash = True
+                    break
+                j -= 1
+            if not clash:
+                break
+        else:
+            raise EngineError("rain insertion: no free entry position; lower rain_rate")
+        pos[i] = p
+    return pos, random_quaternions(n, rng), times
+
+
+# ------------------------------------------------------------------------------- reading
+def _kabsch(ref: np.ndarray, pts: np.ndarray):
+    """Batch Kabsch: rotations ``R`` (n,3,3) and translations ``t`` (n,3) with
+    ``pts ≈ ref @ R.T + t``; ``ref`` (m,3) is centred at the centre of mass (origin)."""
+    cr = ref.mean(axis=0)
+    cp = pts.mean(axis=1)
+    a = ref - cr
+    b = pts - cp[:, None, :]
+    h = np.einsum("mi,nmj->nij", a, b)
+    u, _, vt = np.linalg.svd(h)
+    d = np.sign(np.linalg.det(np.einsum("nij,njk->nik", u, vt)))
+    dm = np.ones((len(pts), 3))
+    dm[:, 2] = d
+    r = np.einsum("nji,nj,nkj->nik", vt, dm, u)
+    t = cp - np.einsum("nij,j->ni", r, cr)
+    return r, t
+
+
+def overlap_stats(centers, radii, body, periodic, box, walls=None, fixed_centers=None, fixed_radii=None,
+                  body_of_fixed=-1):
+    """Overlaps between spheres of different bodies, with fixed spheres, and with walls.
+
+    Overlap ``delta = r_i + r_j - |x_i - x_j|`` (or ``r - distance to the wall``), relative to
+    the smaller radius.  Returns a dict: ``max``, ``mean``, ``count`` (contacts with positive
+    overlap), ``max_wall``, ``worst`` (indices of the worst pair).
+    """
+    from scipy.spatial import cKDTree
+
+    c = np.asarray(centers, dtype=float)
+    r = np.asarray(radii, dtype=float)
+    b = np.asarray(body)
+    if fixed_centers is not None and len(fixed_radii):
+        c = np.vstack([c, fixed_centers])
+        r = np.concatenate([r, fixed_radii])
+        b = np.concatenate([b, np.full(len(fixed_radii), body_of_fixed)])
+    n_moving = len(centers)
+    x = c.copy()
+    big = 1e9
+    boxsize = np.full(3, big)
+    for ax in (0, 1):
+        if periodic[ax]:
+            x[:, ax] = np.mod(x[:, ax], box[ax])
+            x[:, ax][x[:, ax] >= box[ax]] = 0.0
+            boxsize[ax] = box[ax]
+    shift = x.min(axis=0)
+    for ax in range(3):
+        if boxsize[ax] == big:
+            x[:, ax] -= shift[ax]
+    rel = []
+    worst = None
+    if len(x) > 1:
+        tree = cKDTree(x, boxsize=boxsize)
+        pairs = tree.query_pairs(2.0 * float(r.max()), output_type="ndarray")
+        if len(pairs):
+            i, j = pairs[:, 0], pairs[:, 1]
+            keep = (b[i] != b[j]) & ((i < n_moving) | (j < n_moving))
+            i, j = i[keep], j[keep]
+            d = x[i] - x[j]
+            for ax in (0, 1):
+                if periodic[ax]:
+                    d[:, ax] -= box[ax] * np.round(d[:, ax] / box[ax])
+            dist = np.linalg.norm(d, axis=1)
+            ov = (r[i] + r[j] - dist) / np.minimum(r[i], r[j])
+            pos = ov > 0
+            rel = list(ov[pos])
+            if len(ov):
+                k = int(np.argmax(ov))
+                worst = (int(i[k]), int(j[k]), float(ov[k]))
+    max_wall = 0.0
+    nwall = 0
+    if walls is not None:
+        cm, rm = np.asarray(centers, dtype=float), np.asarray(radii, dtype=float)
+        for w in np.asarray(walls, dtype=float).reshape(-1, 4):
+            dist = cm @ w[:3] - w[3]
+            ov = (rm - dist) / rm
+            pos = ov > 0
+            nwall += int(pos.sum())
+            if pos.any():
+                max_wall = max(max_wall, float(ov.max()))
+                rel.extend(ov[pos])
+    rel = np.asarray(rel)
+    return {"max": float(rel.max()) if len(rel) else 0.0, "mean": float(rel.mean()) if len(rel) else 0.0,
+            "count": int(len(rel)), "wall_contacts": nwall, "max_wall": max_wall,
+            "worst_pair": worst}
+
+
+def assemble_packing(scene, settings: DEMSettings, species: list[Species], positions_si: np.ndarray,
+                     radii_si: np.ndarray, body_key: np.ndarray, order_key: np.ndarray,
+                     sphere_species: np.ndarray, engine: str, meta: dict):
+    """Turn the spheres read from a DEM run into a :class:`sdbd.packing.Packing`.
+
+    Parameters
+    ----------
+    positions_si, radii_si : (M, 3), (M,)
+        Sphere centres and radii in metres (periodic positions may be wrapped sphere by sphere).
+    body_key : (M,) int
+        Body identity (LIGGGHTS ``id_multisphere`` or atom id, YADE clump order); bodies are
+        numbered in increasing key order, which is the insertion order.
+    order_key : (M,) int
+        Order of a sphere within its body, matching the template's sphere order.
+    sphere_species : (M,) int
+        Species index of each sphere.
+
+    Raises
+    ------
+    BlowUp
+        Lost bodies, bodies with the wrong number of spheres, non-finite positions, bodies that
+        are no longer rigid, or overlaps above ``settings.overlap_bound``.
+    """
+    from sdbd.packing import Packing
+
+    L = scene.length_unit
+    pos = np.asarray(positions_si, dtype=float) / L
+    rad = np.asarray(radii_si, dtype=float) / L
+    body_key = np.asarray(body_key)
+    sp_of = np.asarray(sphere_species, dtype=int)
+    if not np.all(np.isfinite(pos)) or not np.all(np.isfinite(rad)):
+        raise BlowUp(f"{engine}: non-finite sphere positions in the final state (the run blew up)")
+    order = np.lexsort((np.asarray(order_key), body_key))
+    pos, rad, body_key, sp_of = pos[order], rad[order], body_key[order], sp_of[order]
+    keys, start, counts = np.unique(body_key, return_index=True, return_counts=True)
+    n = len(keys)
+    if n != scene.count:
+        raise BlowUp(f"{engine}: lost bodies: the scene has {scene.count} bodies, the final state holds {n}",
+                     {"expected": scene.count, "found": int(n)})
+    body_sp = sp_of[start]
+    if np.any(sp_of != np.repeat(body_sp, counts)):
+        raise EngineError(f"{engine}: spheres of one body carry different species")
+    expected_m = np.array([species[s].n_spheres for s in body_sp])
+    if np.any(counts != expected_m):
+        bad = int(np.flatnonzero(counts != expected_m)[0])
+        raise BlowUp(f"{engine}: body {keys[bad]} has {counts[bad]} spheres, its template has {expected_m[bad]} "
+                     "(lost spheres)")
+    box = np.array(scene.base)
+    per = scene.periodic
+    com = np.empty((n, 3))
+    rot = np.empty((n, 3, 3))
+    max_strain = 0.0
+    max_fit = 0.0
+    for sp in species:
+        sel = np.flatnonzero(body_sp == sp.index)
+        if len(sel) == 0:
+            continue
+        m = sp.n_spheres
+        idx = start[sel][:, None] + np.arange(m)[None, :]
+        p = pos[idx]                          # (k, m, 3)
+        r = rad[idx]
+        ref_r = sp.radii()
+        if np.max(np.abs(r - ref_r[None, :])) > 1e-9 * float(ref_r.max()) + 1e-12:
+            raise EngineError(f"{engine}: sphere radii of species {sp.index} ({sp.template.name} x {sp.scale:g}) "
+                              f"do not match the template (max difference "
+                              f"{np.max(np.abs(r - ref_r[None, :])):.3e})")
+        # unwrap each body across periodic boundaries, relative to its first sphere
+        for ax in (0, 1):
+            if per[ax]:
+                d = p[:, :, ax] - p[:, :1, ax]
+                p[:, :, ax] -= box[ax] * np.round(d / box[ax])
+        ref = sp.centers()
+        if m == 1:
+            rr = np.broadcast_to(np.eye(3), (len(sel), 3, 3)).copy()
+            t = p[:, 0, :]
+        else:
+            rr, t = _kabsch(ref, p)
+            fit = p - (np.einsum("nij,mj->nmi", rr, ref) + t[:, None, :])
+            max_fit = max(max_fit, float(np.max(np.linalg.norm(fit, axis=2))) / (2 * sp.bounding_radius))
+            iu = np.triu_indices(m, 1)
+            d0 = np.linalg.norm(ref[iu[0]] - ref[iu[1]], axis=1)
+            d = np.linalg.norm(p[:, iu[0]] - p[:, iu[1]], axis=2)
+            strain = np.abs(d - d0[None, :]) / d0[None, :]
+            s_max = float(strain.max())
+            max_strain = max(max_strain, s_max)
+            if s_max > settings.rigidity_tol:
+                k = int(np.unravel_index(np.argmax(strain), strain.shape)[0])
+                raise BlowUp(f"{engine}: body {int(sel[k])} is not rigid: an intra-body distance differs from the "
+                             f"template by {s_max:.3e} (relative; bound {settings.rigidity_tol:g})",
+                             {"strain": s_max})
+        # wrap the centre of mass into the periodic cell, move the body along
+        shift = np.zeros((len(sel), 3))
+        for ax in (0, 1):
+            if per[ax]:
+                shift[:, ax] = -box[ax] * np.floor(t[:, ax] / box[ax])
+        t = t + shift
+        p = p + shift[:, None, :]
+        pos[idx] = p
+        com[sel] = t
+        rot[sel] = rr
+    quat = matrix_to_quat(rot)
+    sphere_body = np.repeat(np.arange(n), counts)
+    # containment: every body must still be in the domain
+    lo_z = -1.0 * max(sp.bounding_radius for sp in species)
+    if np.any(com[:, 2] < lo_z):
+        k = int(np.argmin(com[:, 2]))
+        raise BlowUp(f"{engine}: body {k} fell through the floor (centre of mass at z = {com[k, 2]:.4g})",
+                     {"z": float(com[k, 2])})
+    walls = scene.wall_array()
+    ov = overlap_stats(pos, rad, sphere_body, per, box, walls, scene.fixed_centers, scene.fixed_radii)
+    ov["bound"] = settings.overlap_bound
+    if ov["max"] > settings.overlap_bound:
+        raise BlowUp(f"{engine}: overlap {ov['max']:.4g} of the smaller radius exceeds the bound "
+                     f"{settings.overlap_bound:g} (worst pair {ov['worst_pair']}, worst wall overlap "
+                     f"{ov['max_wall']:.4g})", ov)
+    scales = np.array([species[s].scale for s in body_sp])
+    comps = np.array([species[s].component for s in body_sp], dtype=np.int64)
+    meta = dict(meta)
+    meta["readback"] = {"units": "scene length units (metres / length_unit)", "length_unit": L,
+                        "rigidity_max_relative_strain": max_strain, "kabsch_max_residual": max_fit,
+                        "overlap": ov, "bodies": int(n), "spheres": int(len(pos))}
+    meta.setdefault("scene", scene.to_dict())
+    return Packing(pos, rad, sphere_body, comps, com, quat, box, per, scene.templates, body_scale=scales,
+                   walls=walls, fixed_centers=scene.fixed_centers, fixed_radii=scene.fixed_radii,
+                   engine=engine, meta=meta)

@@ -1,0 +1,302 @@
+"""LIGGGHTS 3.8 deck for one :class:`sdbd.Scene` (SI units).
+
+What the deck contains, and what it leaves out:
+
+* box ``boundary`` periodic exactly where the scene is; a ``wall/gran`` primitive plane for each
+  wall the scene has (none otherwise); fixed spheres (``create_atoms single``, never integrated)
+  only when the scene has some;
+* one template per species (see :func:`plugins.dem.species_plan`):
+  ``particletemplate/sphere`` for single spheres, ``particletemplate/multisphere`` otherwise.
+  Multisphere mass properties are passed explicitly (``mass``, ``inertia_tensor``,
+  ``use_density``: exact union mass and inertia of the template about its centre of mass) unless
+  ``settings.liggghts_mass == "montecarlo"``;
+* ``fix multisphere`` only when a multisphere species exists, ``nve/sphere`` (on the group of
+  inserted single spheres) only when a sphere species exists;
+* rolling friction (``epsd``) only when the material has some;
+* insertion: ``insert/pack`` (batch, one fix per species, cumulative ``particles_in_region``) or
+  ``insert/rate/region`` (rain, one body per insertion event);
+* a settle loop of short ``run`` commands checking the kinetic energy (translational plus
+  rotational, by the multisphere computes for bodies) after every ``check_interval``, printing
+  ``SDBD_SETTLED``, ``SDBD_NOT_SETTLED``, ``SDBD_BLOWUP`` or ``SDBD_LOST`` before the final
+  ``write_dump`` with only the columns the reader uses.
+"""
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from ..base import DEMSettings, EngineError
+from ..dem import GRAVITY, insertion_plan, mass_properties, species_plan, time_step
+
+__all__ = ["build_deck", "write_deck", "DUMP_FILE", "DECK_FILE", "INFO_FILE", "next_prime"]
+
+DECK_FILE = "deck.in"
+INFO_FILE = "deck.json"
+DUMP_FILE = "final.dump"
+
+#: LIGGGHTS refuses Young's moduli below this in SI units unless ``soft_particles yes``.
+SOFT_LIMIT = 5.0e6
+
+
+def next_prime(n: int) -> int:
+    """Smallest prime >= n (LIGGGHTS wants prime seeds above 10000)."""
+    n = max(int(n), 10007)
+    while True:
+        if n % 2 and all(n % p for p in range(3, int(math.isqrt(n)) + 1, 2)):
+            return n
+        n += 1
+
+
+def _g(x: float) -> str:
+    return repr(float(x))
+
+
+def _pairs(n: int, value: float) -> str:
+    return " ".join([_g(value)] * (n * n))
+
+
+def build_deck(scene, settings: DEMSettings | None = None) -> tuple[str, dict]:
+    """The deck text and a JSON-serialisable description of everything derived for it."""
+    settings = settings or DEMSettings()
+    if settings.end_criterion != "ke":
+        raise EngineError("LIGGGHTS runs support end_criterion='ke' only (the unbalanced-force test is YADE's)")
+    if settings.threads != 1:
+        raise EngineError("LIGGGHTS runs are serial here (two MPI processes inserted only part of the bodies)")
+    mat = scene.material
+    L = scene.length_unit
+    species, _body_species, sp_info = species_plan(scene, settings)
+    plan = insertion_plan(scene, settings, species)
+    ts = time_step(scene, settings, species, plan)
+    dt = ts["dt"]
+    seed = settings.engine_seed(scene)
+    multi = [sp for sp in species if not sp.is_sphere]
+    single = [sp for sp in species if sp.is_sphere]
+    n_fixed = len(scene.fixed_radii)
+    n_types = len(species) + (1 if n_fixed else 0)
+    fixed_type = len(species) + 1
+    r_min = ts["r_min"]
+    rb_max = max(sp.bounding_radius for sp in species) * L
+    check_steps = max(1, int(round(settings.check_interval / dt)))
+    max_checks = int(math.ceil(settings.max_time / (check_steps * dt)))
+    n_atoms_bodies = sum(sp.count * sp.n_spheres for sp in species)
+    n_atoms_total = n_atoms_bodies + n_fixed
+    ke_thr = settings.settle_ke * plan.ke_ref
+    e_blow = settings.energy_blowup * plan.energy_bound
+
+    lines: list[str] = []
+    add = lines.append
+    add(f"# sdbd -> LIGGGHTS deck (generated; do not edit). {scene!r}")
+    add(f"# SI units: lengths are scene lengths x {L!r} m. Time step {dt:.6e} s = {settings.dt_fraction:g} "
+        f"x Rayleigh time {ts['rayleigh_time']:.6e} s of the smallest sphere (r = {r_min:.4e} m).")
+    add("atom_style sphere")
+    add("atom_modify map array")
+    add("units si")
+    add("boundary {} {} f".format(*("p" if p else "f" for p in scene.periodic)))
+    add("newton off")
+    add("communicate single vel yes")
+    add("processors 1 1 1")
+    # ------------------------------------------------------------------ box
+    lo, hi = [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]
+    for ax in (0, 1):
+        if scene.periodic[ax]:
+            lo[ax], hi[ax] = 0.0, scene.base[ax] * L
+        else:
+            lo[ax], hi[ax] = -2.0 * rb_max, scene.base[ax] * L + 2.0 * rb_max
+    z_fixed_lo = float(np.min(scene.fixed_centers[:, 2] - scene.fixed_radii)) if n_fixed else 0.0
+    lo[2] = (min(0.0, z_fixed_lo) * L) - 2.0 * rb_max
+    hi[2] = plan.domain_top * L + 2.0 * rb_max
+    add(f"region domain block {_g(lo[0])} {_g(hi[0])} {_g(lo[1])} {_g(hi[1])} {_g(lo[2])} {_g(hi[2])} units box")
+    add(f"create_box {n_types} domain")
+    add(f"neighbor {_g(r_min)} bin")
+    add("neigh_modify delay 0")
+    if mat.youngs_modulus < SOFT_LIMIT:
+        add(f"soft_particles yes   # E = {mat.youngs_modulus:g} Pa is below LIGGGHTS' {SOFT_LIMIT:g} Pa limit")
+    # ------------------------------------------------------------------ material
+    add("# material (scene.material, identical for every atom type)")
+    add(f"fix m_E all property/global youngsModulus peratomtype {' '.join([_g(mat.youngs_modulus)] * n_types)}")
+    add(f"fix m_nu all property/global poissonsRatio peratomtype {' '.join([_g(mat.poisson_ratio)] * n_types)}")
+    add(f"fix m_e all property/global coefficientRestitution peratomtypepair {n_types} {_pairs(n_types, mat.restitution)}")
+    add(f"fix m_mu all property/global coefficientFriction peratomtypepair {n_types} {_pairs(n_types, mat.friction)}")
+    rolling = ""
+    if mat.rolling_friction > 0:
+        add(f"fix m_rmu all property/global coefficientRollingFriction peratomtypepair {n_types} "
+            f"{_pairs(n_types, mat.rolling_friction)}")
+        add(f"fix m_rvd all property/global coefficientRollingViscousDamping peratomtypepair {n_types} "
+            f"{_pairs(n_types, settings.rolling_viscous_damping)}")
+        rolling = " rolling_friction epsd"
+    model = f"model hertz tangential history{rolling}"
+    add(f"pair_style gran {model}")
+    add("pair_coeff * *")
+    add(f"timestep {_g(dt)}")
+    add(f"fix gravity all gravity {_g(GRAVITY)} vector 0.0 0.0 -1.0")
+    # ------------------------------------------------------------------ walls
+    walls = plan.wall_axes
+    if walls:
+        add("# walls of the scene (primitive planes)")
+    for k, (ax, coord, _sign) in enumerate(walls):
+        add(f"fix wall_{k} all wall/gran {model} primitive type 1 {'xyz'[int(ax)]}plane {_g(coord * L)}")
+    # ------------------------------------------------------------------ insertion groups/regions
+    if single:
+        add("group mobile_spheres region domain   # empty: inserted single spheres join it")
+    if n_fixed:
+        add(f"# {n_fixed} fixed boundary spheres (type {fixed_type}, never integrated)")
+        for c in scene.fixed_centers:
+            x = c * L
+            add(f"create_atoms {fixed_type} single {_g(x[0])} {_g(x[1])} {_g(x[2])} units box")
+        for i, r in enumerate(scene.fixed_radii):
+            add(f"set atom {i + 1} diameter {_g(2 * r * L)} density {_g(mat.density)}")
+    # ------------------------------------------------------------------ templates
+    ms_mass = {}
+    for sp in species:
+        tid = sp.index + 1
+        s1, s2 = next_prime(10007 + seed % 100000 + 101 * tid), next_prime(20011 + seed % 100000 + 103 * tid)
+        c = sp.centers(L)
+        r = sp.radii(L)
+        if sp.is_sphere:
+            add(f"fix tmpl_{tid} all particletemplate/sphere {s1} atom_type {tid} density constant "
+                f"{_g(mat.density)} radius constant {_g(r[0])}")
+        else:
+            sph = " ".join(f"{_g(x)} {_g(y)} {_g(z)} {_g(rr)}" for (x, y, z), rr in zip(c, r))
+            extra = ""
+            mass, inertia = mass_properties(sp, mat.density, L)
+            ms_mass[sp.index] = {"mass": mass, "inertia": inertia.tolist()}
+            if settings.liggghts_mass == "explicit":
+                i6 = [inertia[0, 0], inertia[0, 1], inertia[0, 2], inertia[1, 1], inertia[1, 2], inertia[2, 2]]
+                extra = f" mass {_g(mass)} inertia_tensor {' '.join(_g(v) for v in i6)} use_density"
+            add(f"fix tmpl_{tid} all particletemplate/multisphere {s1} atom_type {tid} density constant "
+                f"{_g(mat.density)} nspheres {sp.n_spheres} ntry {settings.liggghts_ntry} spheres {sph} "
+                f"type {1 + multi.index(sp)}{extra}")
+        add(f"fix dist_{tid} all particledistribution/discrete {s2} 1 tmpl_{tid} 1.0")
+    # ------------------------------------------------------------------ integration
+    if multi:
+        add("fix integrate_bodies all multisphere")
+    if single:
+        add("fix integrate_spheres mobile_spheres nve/sphere")
+    # ------------------------------------------------------------------ insertion
+    v0 = settings.insert_velocity
+    if plan.cylinder is not None:
+        cx, cy, R = plan.cylinder
+        reg = (f"region insert_region cylinder z {_g(cx * L)} {_g(cy * L)} {_g(R * L)} "
+               f"{_g(plan.region[4] * L)} {_g(plan.region[5] * L)} units box")
+    else:
+        x0, x1, y0, y1, z0, z1 = plan.region
+        if scene.periodic[0]:
+            x0, x1 = 0.0, scene.base[0]
+        if scene.periodic[1]:
+            y0, y1 = 0.0, scene.base[1]
+        reg = (f"region insert_region block {_g(x0 * L)} {_g(x1 * L)} {_g(y0 * L)} {_g(y1 * L)} "
+               f"{_g(z0 * L)} {_g(z1 * L)} units box")
+    add(reg)
+    rain = {}
+    cumulative = 0
+    for sp in species:
+        tid = sp.index + 1
+        grp = "mobile_spheres" if sp.is_sphere else "all"
+        s3 = next_prime(30011 + seed % 100000 + 107 * tid)
+        # FixInsert's own keywords first, then those of the insert style (region, counts, ntry_mc)
+        common = (f"seed {s3} distributiontemplate dist_{tid} vel constant 0.0 0.0 {_g(-v0)} orientation random "
+                  f"overlapcheck yes all_in yes")
+        if settings.insertion == "batch":
+            cumulative += sp.count
+            add(f"fix insert_{tid} {grp} insert/pack {common} insert_every once region insert_region "
+                f"particles_in_region {cumulative} ntry_mc 10000")
+        else:
+            frac = sp.count / scene.count
+            every = max(1, int(round(1.0 / (plan.rain_rate * frac * dt))))
+            rate = 1.0 / (every * dt)
+            rain[sp.index] = {"insert_every": every, "particlerate": rate}
+            add(f"fix insert_{tid} {grp} insert/rate/region {common} nparticles {sp.count} "
+                f"particlerate {_g(rate)} insert_every {every} region insert_region ntry_mc 10000")
+    # ------------------------------------------------------------------ energy and settle loop
+    kin = []
+    if multi:
+        add("compute ke_bodies all ke/multisphere")
+        add("compute er_bodies all erotate/multisphere")
+        kin += ["c_ke_bodies", "c_er_bodies"]
+    if single:
+        add("compute ke_spheres mobile_spheres ke")
+        add("compute er_spheres mobile_spheres erotate/sphere")
+        kin += ["c_ke_spheres", "c_er_spheres"]
+    add(f"fix check_dt all check/timestep/gran {check_steps} 0.2 0.2")
+    add("variable natoms equal atoms")
+    add(f"variable ketot equal {'+'.join(kin)}")
+    add(f"thermo_style custom step atoms v_ketot f_check_dt[1] f_check_dt[2]")
+    add(f"thermo {check_steps}")
+    add("thermo_modify lost ignore norm no flush yes")
+    add("run 1")
+    add(f'print "SDBD_INSERTED ${{natoms}} of {n_atoms_total} atoms"')
+    if settings.insertion == "batch":
+        add(f'if "${{natoms}} < {n_atoms_total}" then "print \'SDBD_INSERT_SHORT ${{natoms}} {n_atoms_total}\'" '
+            f'"jump SELF finish"')
+    add("variable nok equal 0")
+    add(f"variable check loop {max_checks}")
+    add("label settle_loop")
+    add(f"run {check_steps} pre no post no")
+    add(f'print "SDBD_CHECK ${{natoms}} ${{ketot}} ${{nok}}"')
+    add(f'if "${{ketot}} > {_g(e_blow)}" then "print \'SDBD_BLOWUP kinetic energy ${{ketot}} J above '
+        f'{e_blow:.4e} J\'" "jump SELF finish"')
+    if settings.insertion == "batch":
+        add(f'if "${{natoms}} < {n_atoms_total}" then "print \'SDBD_LOST ${{natoms}} of {n_atoms_total} atoms left\'" '
+            f'"jump SELF finish"')
+    add(f'if "${{natoms}} == {n_atoms_total} && ${{ketot}} < {_g(ke_thr)}" then "variable nok equal ${{nok}}+1" '
+        f'else "variable nok equal 0"')
+    add(f'if "${{nok}} >= {settings.settle_checks}" then "jump SELF settled"')
+    add("next check")
+    add("jump SELF settle_loop")
+    add('print "SDBD_NOT_SETTLED"')
+    add("jump SELF finish")
+    add("label settled")
+    add('print "SDBD_SETTLED"')
+    add("label finish")
+    if multi:
+        cols = "id type id_multisphere x y z radius"
+        fmt = "%d %d %d %.17g %.17g %.17g %.17g"
+    else:
+        cols = "id type x y z radius"
+        fmt = "%d %d %.17g %.17g %.17g %.17g"
+    add(f'write_dump all custom {DUMP_FILE} {cols} modify format "{fmt}"')
+    add('print "SDBD_DONE"')
+    deck = "\n".join(lines) + "\n"
+    info = {
+        "engine": "liggghts",
+        "units": "SI (m, kg, s)",
+        "length_unit": L,
+        "species": [{"index": sp.index, "component": sp.component, "scale": sp.scale, "count": sp.count,
+                     "atom_type": sp.index + 1, "n_spheres": sp.n_spheres, "template": sp.template.name,
+                     "multisphere": not sp.is_sphere} for sp in species],
+        "size_distribution": sp_info,
+        "fixed_type": fixed_type if n_fixed else None,
+        "n_fixed": n_fixed,
+        "n_atoms_total": n_atoms_total,
+        "time_step": ts,
+        "check_steps": check_steps,
+        "max_checks": max_checks,
+        "insertion": plan.to_dict(),
+        "rain": rain,
+        "end_criterion": {"kind": "ke", "threshold_ratio": settings.settle_ke, "threshold_J": ke_thr,
+                          "ke_ref_J": plan.ke_ref, "consecutive_checks": settings.settle_checks,
+                          "check_interval_s": check_steps * dt,
+                          "definition": "(translational + rotational kinetic energy) / (N m g d) below threshold"},
+        "energy_blowup_J": e_blow,
+        "mass_properties": {"mode": settings.liggghts_mass, "ntry": settings.liggghts_ntry, "species": ms_mass},
+        "dump_columns": cols.split(),
+        "multisphere": bool(multi),
+        "settings": settings.to_dict(),
+    }
+    return deck, info
+
+
+def write_deck(scene, workdir, settings: DEMSettings | None = None) -> Path:
+    """Write ``deck.in``, ``deck.json`` and ``scene.json`` into ``workdir``."""
+    deck, info = build_deck(scene, settings)
+    wd = Path(workdir)
+    wd.mkdir(parents=True, exist_ok=True)
+    (wd / DECK_FILE).write_text(deck)
+    (wd / INFO_FILE).write_text(json.dumps(info, indent=1))
+    (wd / "scene.json").write_text(scene.to_json())
+    for stale in (DUMP_FILE, "run.json"):
+        (wd / stale).unlink(missing_ok=True)
+    return wd / DECK_FILE

@@ -1,0 +1,127 @@
+"""Run a LIGGGHTS deck: ``liggghts -in deck.in -log none`` with the screen output kept as the log."""
+from __future__ import annotations
+
+import json
+import re
+import shutil
+import subprocess
+from functools import lru_cache
+from pathlib import Path
+
+from ..base import BlowUp, Progress, RunFailed, RunResult
+from ..runner import run_program
+from .deck import DECK_FILE, INFO_FILE
+
+__all__ = ["executable", "liggghts_version", "run_deck", "LOG_FILE"]
+
+LOG_FILE = "liggghts.log"
+_CHECK = re.compile(r"^SDBD_CHECK\s+(\d+)\s+(\S+)\s+(\d+)")
+_THERMO = re.compile(r"^\s*(\d+)\s+(\d+)\s+([-+0-9.eE]+|nan|-?inf)\s+([-+0-9.eE]+|nan)\s+([-+0-9.eE]+|nan)\s*$")
+
+
+def executable() -> str | None:
+    return shutil.which("liggghts")
+
+
+@lru_cache(maxsize=1)
+def liggghts_version() -> str:
+    exe = executable()
+    if not exe:
+        return ""
+    try:
+        import tempfile
+        with tempfile.TemporaryDirectory() as tmp:   # liggghts writes log.liggghts into its cwd
+            out = subprocess.run([exe, "-h", "-log", "none"], capture_output=True, text=True, timeout=30,
+                                 cwd=tmp).stdout
+    except Exception:  # pragma: no cover
+        return ""
+    m = re.search(r"LIGGGHTS \(Version ([^,)]+)", out)
+    return m.group(1).strip() if m else out.splitlines()[0] if out else ""
+
+
+def _engine_error(lines: list[str]) -> str:
+    """The program's own error lines, verbatim."""
+    errs = [ln for ln in lines if ln.startswith("ERROR") or "ERROR:" in ln or "Segmentation" in ln
+            or "signal" in ln.lower()]
+    return "\n".join(errs)
+
+
+def run_deck(workdir, timeout=None, progress=None) -> RunResult:
+    wd = Path(workdir)
+    info = json.loads((wd / INFO_FILE).read_text())
+    dt = info["time_step"]["dt"]
+    ke_ref = info["end_criterion"]["ke_ref_J"]
+    atoms_per_body = {}
+    n_bodies_total = sum(s["count"] for s in info["species"])
+    exe = executable()
+    if not exe:
+        raise RunFailed("the liggghts program is not installed (apt-get install liggghts)")
+    history: list[list] = []
+    state = {"step": 0, "marker": None, "marker_line": "", "fractions": None, "natoms": 0, "inserted": None}
+    n_atoms_total = info["n_atoms_total"]
+    n_fixed = info["n_fixed"]
+    mean_spheres = (n_atoms_total - n_fixed) / max(1, n_bodies_total)
+
+    def on_line(line: str):
+        m = _THERMO.match(line)
+        if m:
+            state["step"] = int(m.group(1))
+            try:
+                state["fractions"] = (float(m.group(4)), float(m.group(5)))
+            except ValueError:
+                pass
+            return
+        m = _CHECK.match(line)
+        if m:
+            natoms = int(m.group(1))
+            ke = float(m.group(2))
+            step = state["step"]
+            bodies = int(round((natoms - n_fixed) / mean_spheres)) if mean_spheres else 0
+            history.append([step, step * dt, ke, ke / ke_ref, bodies])
+            if progress is not None:
+                progress(Progress(step, step * dt, ke, ke / ke_ref, bodies))
+            return
+        for marker in ("SDBD_SETTLED", "SDBD_NOT_SETTLED", "SDBD_BLOWUP", "SDBD_LOST", "SDBD_INSERT_SHORT"):
+            if line.startswith(marker):
+                state["marker"] = marker
+                state["marker_line"] = line
+                return
+        if line.startswith("SDBD_INSERTED"):
+            state["inserted"] = line
+
+    cmd = [exe, "-in", DECK_FILE, "-log", "none"]
+    out = run_program(cmd, wd, wd / LOG_FILE, timeout=timeout, on_line=on_line)
+    lines = (wd / LOG_FILE).read_text(errors="replace").splitlines()
+    err = _engine_error(lines)
+    done = any(ln.startswith("SDBD_DONE") for ln in lines)
+    marker = state["marker"]
+    status = {"SDBD_SETTLED": "settled", "SDBD_NOT_SETTLED": "not_settled", "SDBD_BLOWUP": "blowup",
+              "SDBD_LOST": "blowup", "SDBD_INSERT_SHORT": "failed", None: "failed"}[marker]
+    if out.returncode != 0 or err:
+        status = "failed"
+    steps = history[-1][0] if history else state["step"]
+    result = RunResult(
+        engine="liggghts", returncode=out.returncode, wall_time=out.wall_time, steps=int(steps),
+        simulated_time=steps * dt, settled=status == "settled", status=status,
+        end_criterion=dict(info["end_criterion"]), ke_history=history, log_path=str(wd / LOG_FILE),
+        stderr_tail="\n".join(out.tail[-30:]), message=state["marker_line"],
+        details={"timestep_fractions_rayleigh_hertz": state["fractions"], "inserted": state["inserted"],
+                 "dump_written": done},
+        command=cmd, version=liggghts_version())
+    result.save(wd)
+    if status == "failed":
+        if marker == "SDBD_INSERT_SHORT":
+            raise RunFailed(f"LIGGGHTS could not insert every body ({state['marker_line']}); "
+                            "lower insert_fraction or enlarge the base", returncode=out.returncode,
+                            log_path=wd / LOG_FILE)
+        raise RunFailed(f"LIGGGHTS failed (exit code {out.returncode})", returncode=out.returncode,
+                        log_path=wd / LOG_FILE, engine_error=err or "\n".join(out.tail[-20:]))
+    if status == "blowup":
+        raise BlowUp(f"LIGGGHTS run blew up: {state['marker_line']} (log: {wd / LOG_FILE})",
+                     {"marker": state["marker_line"], "history_tail": history[-5:]})
+    if status == "not_settled":
+        raise RunFailed(f"LIGGGHTS run did not settle within max_time = {info['settings']['max_time']:g} s "
+                        f"(final kinetic energy ratio {history[-1][3] if history else float('nan'):.3e}, "
+                        f"threshold {info['end_criterion']['threshold_ratio']:g})", returncode=out.returncode,
+                        log_path=wd / LOG_FILE)
+    return result

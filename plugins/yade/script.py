@@ -1,0 +1,392 @@
+"""A standalone YADE script for one :class:`sdbd.Scene`.
+
+The script runs under Debian's ``/usr/bin/python3`` inside YADE (``yade -n -j1 -x script.py
+params.json``), so it uses nothing from this package: every number it needs is in
+``params.json`` (SI units), written next to it.  Only the parts a scene needs are generated: no
+wall code for a scene without walls, no clump code for spheres, no rain code for batch runs, no
+rolling-resistance law without rolling friction.
+
+Model: Hertz–Mindlin contacts (``Ip2_FrictMat_FrictMat_MindlinPhys`` with normal and shear
+restitution equal to the scene's restitution, ``Law2_ScGeom_MindlinPhys_Mindlin``), no numerical
+damping unless ``settings.yade_damping`` asks for it.  Clumps by ``appendClumped`` with
+``discretization`` (so YADE finds centre of mass and principal axes of the union, not of the
+overlapping members), after which mass and principal moments are overwritten with the template's
+exact values and YADE's own estimate is recorded.  Periodic scenes use a periodic cell with a very
+tall z period and a fixed box larger than the cell as floor (an infinite ``utils.wall`` in a
+periodic cell aborts the collider).
+
+Output: ``result.json`` (status, steps, kinetic-energy history, mass-property differences) and
+``spheres.txt`` (one line per sphere: body, member, species, x, y, z, r; metres, positions
+unwrapped).
+"""
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from ..base import DEMSettings, EngineError
+from ..dem import (GRAVITY, insertion_plan, mass_properties, rain_sequence, random_placement, species_plan,
+                   time_step)
+
+__all__ = ["build_script", "write_script", "SCRIPT_FILE", "PARAMS_FILE", "RESULT_FILE", "SPHERES_FILE"]
+
+SCRIPT_FILE = "script.py"
+PARAMS_FILE = "params.json"
+RESULT_FILE = "result.json"
+SPHERES_FILE = "spheres.txt"
+
+
+_HEAD = '''\
+# sdbd -> YADE script (generated; do not edit).  Run: yade -n -j1 -x script.py params.json
+# SI units (m, kg, s).  {scene}
+import json, math, sys, time
+from yade import *
+from yade import utils
+
+P = json.load(open(sys.argv[1] if len(sys.argv) > 1 else "params.json"))
+T0 = time.time()
+RESULT = {{"status": "failed", "message": "", "history": [], "mass_properties": {{}}}}
+
+
+def finish(status, message=""):
+    try:
+        RESULT["pwave_dt"] = utils.PWaveTimeStep()
+    except Exception:
+        RESULT["pwave_dt"] = None
+    RESULT["status"] = status
+    RESULT["message"] = message
+    RESULT["steps"] = O.iter
+    RESULT["time"] = O.time
+    RESULT["wall_time"] = time.time() - T0
+    with open("spheres.txt", "w") as f:
+        f.write("# body member species x y z r  (SI, unwrapped)\\n")
+        for k, (cid, members, sp) in enumerate(BODIES):
+            for j, mid in enumerate(members):
+                b = O.bodies[mid]
+                p = b.state.pos
+                f.write("%d %d %d %.17g %.17g %.17g %.17g\\n" % (k, j, sp, p[0], p[1], p[2], b.shape.radius))
+    with open("result.json", "w") as f:
+        json.dump(RESULT, f)
+    print("SDBD_" + status.upper(), message, flush=True)
+
+
+mat = O.materials.append(FrictMat(young=P["E"], poisson=P["nu"], density=P["rho"],
+                                  frictionAngle=math.atan(P["mu"]), label="grains"))
+BODIES = []          # (root id, member ids, species), in insertion order
+'''
+
+_PERIODIC_CELL = '''
+# periodic cell: x/y periods of the scene (or wide where the scene is walled), very tall z period
+O.periodic = True
+O.cell.setBox(*P["cell"])
+'''
+
+_WALLS = '''
+# walls as fixed boxes (a box larger than a periodic period needs allowBiggerThanPeriod)
+for w in P["walls"]:
+    O.bodies.append(utils.box(center=w["center"], extents=w["extents"], fixed=True, material=mat))
+'''
+
+_FIXED = '''
+# fixed boundary spheres of the scene
+for c, r in zip(P["fixed_centers"], P["fixed_radii"]):
+    O.bodies.append(sphere(c, r, fixed=True, material=mat))
+'''
+
+_BODY_SPHERE_ONLY = '''
+
+def add_body(k):
+    sp = P["body_species"][k]
+    S = P["species"][sp]
+    bid = O.bodies.append(sphere(P["body_pos"][k], S["radii"][0], material=mat))
+    O.bodies[bid].state.vel = Vector3(0, 0, -P["v0"])
+    BODIES.append((bid, [bid], sp))
+'''
+
+_BODY_CLUMPS = '''
+
+def rotate(q, v):
+    w, x, y, z = q
+    # v' = q v q*, written out
+    tx = 2 * (y * v[2] - z * v[1]); ty = 2 * (z * v[0] - x * v[2]); tz = 2 * (x * v[1] - y * v[0])
+    return (v[0] + w * tx + (y * tz - z * ty), v[1] + w * ty + (z * tx - x * tz), v[2] + w * tz + (x * ty - y * tx))
+
+
+def matmul(a, b):
+    return [[sum(a[i][k] * b[k][j] for k in range(3)) for j in range(3)] for i in range(3)]
+
+
+def transpose(a):
+    return [[a[j][i] for j in range(3)] for i in range(3)]
+
+
+def qmat(q):
+    w, x, y, z = q
+    return [[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]]
+
+
+MP = RESULT["mass_properties"]
+
+
+def add_body(k):
+    sp = P["body_species"][k]
+    S = P["species"][sp]
+    q = P["body_quat"][k]
+    c0 = P["body_pos"][k]
+    if S["n"] == 1:
+        bid = O.bodies.append(sphere(c0, S["radii"][0], material=mat))
+        O.bodies[bid].state.vel = Vector3(0, 0, -P["v0"])
+        BODIES.append((bid, [bid], sp))
+        return
+    members = []
+    for c, r in zip(S["centers"], S["radii"]):
+        d = rotate(q, c)
+        members.append(sphere((c0[0] + d[0], c0[1] + d[1], c0[2] + d[2]), r, material=mat))
+    cid, mids = O.bodies.appendClumped(members, discretization=P["discretization"])
+    b = O.bodies[cid]
+    st = b.state
+    # exact inertia of the template, in YADE's principal frame of this clump
+    R = qmat(q)
+    Iw = matmul(matmul(R, S["inertia"]), transpose(R))
+    o = st.ori
+    Ry = [[o.toRotationMatrix()[i, j] for j in range(3)] for i in range(3)]
+    Iy = matmul(matmul(transpose(Ry), Iw), Ry)
+    diag = [Iy[0][0], Iy[1][1], Iy[2][2]]
+    off = max(abs(Iy[i][j]) for i in range(3) for j in range(3) if i != j) / max(diag)
+    m = MP.setdefault(str(sp), {"yade_mass_rel_diff": 0.0, "yade_inertia_rel_diff": 0.0,
+                                "com_offset_rel": 0.0, "axes_offdiag_rel": 0.0, "n": 0})
+    m["n"] += 1
+    m["yade_mass_rel_diff"] = max(m["yade_mass_rel_diff"], abs(st.mass / S["mass"] - 1.0), key=abs)
+    ir = max(abs(st.inertia[i] / diag[i] - 1.0) for i in range(3))
+    m["yade_inertia_rel_diff"] = max(m["yade_inertia_rel_diff"], ir)
+    dc = math.sqrt(sum((st.pos[i] - c0[i]) ** 2 for i in range(3)))
+    m["com_offset_rel"] = max(m["com_offset_rel"], dc / S["size"])
+    m["axes_offdiag_rel"] = max(m["axes_offdiag_rel"], off)
+    m["yade_mass_last"] = st.mass
+    m["exact_mass"] = S["mass"]
+    st.mass = S["mass"]
+    st.inertia = Vector3(*diag)
+    st.vel = Vector3(0, 0, -P["v0"])
+    BODIES.append((cid, list(mids), sp))
+'''
+
+_ENGINES = '''
+ROLL = P["rolling"]
+geom = [Ig2_Sphere_Sphere_ScGeom6D() if ROLL else Ig2_Sphere_Sphere_ScGeom()]
+bounds = [Bo1_Sphere_Aabb()]
+if P["walls"]:
+    geom.append(Ig2_Box_Sphere_ScGeom6D() if ROLL else Ig2_Box_Sphere_ScGeom())
+    bounds.append(Bo1_Box_Aabb())
+ip2 = Ip2_FrictMat_FrictMat_MindlinPhys(en=MatchMaker(algo="val", val=P["e"]), es=MatchMaker(algo="val", val=P["e"]))
+law = Law2_ScGeom_MindlinPhys_Mindlin()
+if ROLL:
+    ip2.krot = ROLL["krot"]
+    ip2.eta = ROLL["eta"]
+    law.includeMoment = True
+O.engines = [
+    ForceResetter(),
+    InsertionSortCollider(bounds, allowBiggerThanPeriod=P["periodic"]),
+    InteractionLoop(geom, [ip2], [law]),
+    NewtonIntegrator(gravity=(0, 0, -P["g"]), damping=P["damping"]),
+]
+O.dt = P["dt"]
+'''
+
+_BATCH = '''
+for k in range(len(P["body_species"])):
+    add_body(k)
+print("SDBD_INSERTED", len(BODIES), flush=True)
+'''
+
+_RAIN = '''
+NEXT = [0]
+
+
+def rain():
+    t = O.time
+    while NEXT[0] < len(P["body_species"]) and P["body_time"][NEXT[0]] <= t + 0.5 * O.dt:
+        add_body(NEXT[0])
+        NEXT[0] += 1
+
+
+O.engines = O.engines + [PyRunner(command="rain()", iterPeriod=1)]
+rain()
+'''
+
+_LOOP = '''
+N = len(P["body_species"])
+crit = P["criterion"]
+nok = 0
+status, message = "not_settled", "not settled within max_time"
+roots = None
+for check in range(P["max_checks"]):
+    O.run(P["check_steps"], True)
+    ke = utils.kineticEnergy()
+    try:
+        ub = utils.unbalancedForce() if O.interactions.countReal() else float("nan")
+    except Exception:
+        ub = float("nan")
+    n_in = len(BODIES)
+    RESULT["history"].append([O.iter, O.time, ke, ke / P["ke_ref"], n_in, ub])
+    print("SDBD_CHECK %d %.9g %.9g %.9g %d" % (O.iter, O.time, ke, ub, n_in), flush=True)
+    if not (ke == ke) or ke > P["energy_blowup"]:
+        status, message = "blowup", "kinetic energy %.4e J above the bound %.4e J" % (ke, P["energy_blowup"])
+        break
+    lost = [k for k, (cid, _, _) in enumerate(BODIES)
+            if not all(v == v for v in O.bodies[cid].state.pos) or O.bodies[cid].state.pos[2] < P["z_lost"]
+            or any(not (lo <= O.bodies[cid].state.pos[a] <= hi) for a, lo, hi in P["bounds"])]
+    if lost:
+        status, message = "blowup", "lost bodies: %d left the domain (first %d)" % (len(lost), lost[0])
+        break
+    value = ke / P["ke_ref"] if crit == "ke" else ub
+    thr = P["threshold"]
+    if n_in == N and value == value and value < thr:
+        nok += 1
+    else:
+        nok = 0
+    if nok >= P["settle_checks"]:
+        status, message = "settled", "%s %.4e below %.4e at %d consecutive checks" % (crit, value, thr, nok)
+        break
+finish(status, message)
+'''
+
+
+def _walls_for_yade(scene, plan, L: float, thick: float, cell):
+    """Fixed boxes standing for the scene's walls (SI)."""
+    walls = []
+    span_hi = [scene.base[0], scene.base[1], plan.domain_top]
+    for ax, coord, sign in plan.wall_axes:
+        ax = int(ax)
+        center = [0.0, 0.0, 0.0]
+        ext = [0.0, 0.0, 0.0]
+        for a in range(3):
+            if a == ax:
+                center[a] = (coord - sign * thick / 2) * L
+                ext[a] = thick / 2 * L
+            elif a < 2 and scene.periodic[a]:
+                center[a] = 0.5 * scene.base[a] * L
+                ext[a] = 2.0 * scene.base[a] * L          # much larger than the period
+            else:
+                center[a] = 0.5 * span_hi[a] * L
+                ext[a] = (0.5 * span_hi[a] + 2 * thick) * L
+        walls.append({"center": center, "extents": ext, "axis": ax, "plane": coord * L, "sign": sign})
+    return walls
+
+
+def build_script(scene, settings: DEMSettings | None = None) -> tuple[str, dict]:
+    """Script text and the parameter dict (JSON-serialisable, SI units)."""
+    settings = settings or DEMSettings()
+    if settings.threads != 1:
+        raise EngineError("YADE runs use one thread (-j1): -j2 was not reproducible")
+    mat = scene.material
+    L = scene.length_unit
+    species, body_species, sp_info = species_plan(scene, settings)
+    plan = insertion_plan(scene, settings, species)
+    ts = time_step(scene, settings, species, plan)
+    dt = ts["dt"]
+    rng = np.random.default_rng([settings.engine_seed(scene), 0x7ADE])
+    if settings.insertion == "batch":
+        pos, quat = random_placement(scene, plan, species, body_species, rng)
+        times = None
+    else:
+        pos, quat, times = rain_sequence(scene, plan, species, body_species, rng, settings.insert_velocity)
+    check_steps = max(1, int(round(settings.check_interval / dt)))
+    max_checks = int(math.ceil(settings.max_time / (check_steps * dt)))
+    rb = max(sp.bounding_radius for sp in species)
+    thick = max(2.0 * rb, 1.0)
+    periodic = any(scene.periodic)
+    cell = None
+    if periodic:
+        cell = [scene.base[a] * L if scene.periodic[a] else (scene.base[a] + 8 * rb + 4 * thick) * L
+                for a in (0, 1)]
+        cell.append(max(20.0 * plan.domain_top, 200.0 * rb) * L)
+    walls = _walls_for_yade(scene, plan, L, thick, cell)
+    sp_out = []
+    for sp in species:
+        mass, inertia = mass_properties(sp, mat.density, L)
+        sp_out.append({"index": sp.index, "component": sp.component, "scale": sp.scale, "count": sp.count,
+                       "n": sp.n_spheres, "centers": sp.centers(L).tolist(), "radii": sp.radii(L).tolist(),
+                       "mass": mass, "inertia": inertia.tolist(), "size": 2 * sp.bounding_radius * L,
+                       "template": sp.template.name})
+    rolling = None
+    if mat.rolling_friction > 0:
+        # krot: EPSD rolling stiffness 2.25 k_n mu_r^2 R*^2 at the Hertz stiffness of a contact of two of
+        # the smallest spheres carrying the mean body weight (YADE's krot is one number per run).
+        r = ts["r_min"]
+        r_eff = r / 2
+        e_eff = mat.youngs_modulus / (2 * (1 - mat.poisson_ratio**2))
+        force = plan.mean_mass * GRAVITY
+        delta = (3 * force / (4 * e_eff * math.sqrt(r_eff))) ** (2.0 / 3.0)
+        kn = 2 * e_eff * math.sqrt(r_eff * delta)
+        rolling = {"krot": 2.25 * kn * mat.rolling_friction**2 * r_eff**2, "eta": mat.rolling_friction,
+                   "note": "YADE Mindlin moment law; krot from the EPSD formula at the mean-weight contact"}
+    bounds = []
+    margin = 4 * rb
+    for a in (0, 1):
+        if not scene.periodic[a]:
+            bounds.append([a, -margin * L, (scene.base[a] + margin) * L])
+    bounds.append([2, -1e30, (plan.domain_top + 50 * rb) * L])
+    params = {
+        "E": mat.youngs_modulus, "nu": mat.poisson_ratio, "rho": mat.density, "mu": mat.friction,
+        "e": mat.restitution, "g": GRAVITY, "dt": dt, "damping": settings.yade_damping,
+        "discretization": settings.yade_discretization, "rolling": rolling,
+        "periodic": periodic, "cell": cell, "walls": walls,
+        "fixed_centers": (scene.fixed_centers * L).tolist(), "fixed_radii": (scene.fixed_radii * L).tolist(),
+        "species": sp_out, "body_species": body_species.tolist(), "body_pos": (pos * L).tolist(),
+        "body_quat": quat.tolist(), "body_time": None if times is None else times.tolist(),
+        "v0": settings.insert_velocity, "check_steps": check_steps, "max_checks": max_checks,
+        "criterion": settings.end_criterion,
+        "threshold": settings.settle_ke if settings.end_criterion == "ke" else settings.settle_unbalanced,
+        "settle_checks": settings.settle_checks, "ke_ref": plan.ke_ref,
+        "energy_blowup": settings.energy_blowup * plan.energy_bound,
+        "z_lost": -2 * rb * L, "bounds": bounds,
+    }
+    only_spheres = all(sp.is_sphere for sp in species)
+    parts = [_HEAD.format(scene=repr(scene).replace("\n", " "))]
+    if periodic:
+        parts.append(_PERIODIC_CELL)
+    if walls:
+        parts.append(_WALLS)
+    if len(scene.fixed_radii):
+        parts.append(_FIXED)
+    parts.append(_BODY_SPHERE_ONLY if only_spheres else _BODY_CLUMPS)
+    parts.append(_ENGINES)
+    parts.append(_BATCH if settings.insertion == "batch" else _RAIN)
+    parts.append(_LOOP)
+    script = "".join(parts)
+    info = {
+        "engine": "yade", "units": "SI (m, kg, s)", "length_unit": L,
+        "species": [{k: v for k, v in s.items() if k not in ("centers", "radii", "inertia")} for s in sp_out],
+        "size_distribution": sp_info, "time_step": ts, "check_steps": check_steps, "max_checks": max_checks,
+        "insertion": plan.to_dict(),
+        "end_criterion": ({"kind": "ke", "threshold_ratio": settings.settle_ke,
+                           "threshold_J": settings.settle_ke * plan.ke_ref, "ke_ref_J": plan.ke_ref,
+                           "definition": "(translational + rotational kinetic energy) / (N m g d) below threshold"}
+                          if settings.end_criterion == "ke" else
+                          {"kind": "unbalanced", "threshold": settings.settle_unbalanced,
+                           "definition": "YADE unbalancedForce() below threshold"})
+        | {"consecutive_checks": settings.settle_checks, "check_interval_s": check_steps * dt},
+        "energy_blowup_J": params["energy_blowup"], "rolling": rolling, "walls": walls, "cell": cell,
+        "model": "Hertz-Mindlin (Ip2_FrictMat_FrictMat_MindlinPhys, en = es = restitution)",
+        "settings": settings.to_dict(),
+    }
+    return script, {"params": params, "info": info}
+
+
+def write_script(scene, workdir, settings: DEMSettings | None = None) -> Path:
+    """Write ``script.py``, ``params.json``, ``deck.json`` (derived numbers) and ``scene.json``."""
+    script, d = build_script(scene, settings)
+    wd = Path(workdir)
+    wd.mkdir(parents=True, exist_ok=True)
+    (wd / SCRIPT_FILE).write_text(script)
+    (wd / PARAMS_FILE).write_text(json.dumps(d["params"]))
+    (wd / "deck.json").write_text(json.dumps(d["info"], indent=1))
+    (wd / "scene.json").write_text(scene.to_json())
+    for stale in (RESULT_FILE, SPHERES_FILE, "run.json"):
+        (wd / stale).unlink(missing_ok=True)
+    return wd / SCRIPT_FILE
