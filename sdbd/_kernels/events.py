@@ -1,0 +1,251 @@
+"""The events that end a motion, all closed form (see ``shared/spec/model.md`` section 4).
+
+For a rotation the *limit* events (release to a motion with fewer contacts, bottom of the arc)
+depend only on the body and its pivots; the *contact* events need the fixed spheres near the
+swept region, found window by window (each window moves no body sphere further than one cell,
+so the candidate set of a window is small and complete). Translations end only at new contacts.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .geometry import (INF, TWO_PI, bottom_angle, decompose, direction_release_angle, height_crossing_angle,
+                       pivot_release_angle, plane_contact_angle, plane_contact_distance, sphere_contact_angle,
+                       sphere_contact_distance, wall_release_angle)
+from .grid import gather
+from .motion import C_WINDOWS, pivot_position
+
+EV_CONTACT = 1
+EV_RELEASE = 2
+EV_BOTTOM = 3
+
+
+@njit(cache=True, nogil=True)
+def rotation_limit(kind, g1, g2, mv, c, P, ck_sphere, ck_group, nk, g_other, g_sx, g_sy, fpos, walls, theta_eps):
+    """Earliest release or bottom-of-arc angle of the rotation ``mv`` (kind 1, 2 or 3), and
+    which of the two it is.
+
+    Each release condition is tracked on its own (e.g. "this contact sphere passes below its
+    pivot"); one that is crossing right now (root below ``theta_eps``) has just been met by the
+    previous event and did not free the body, so it is not an event again."""
+    ux, uy, uz = mv[1], mv[2], mv[3]
+    ox, oy, oz = mv[4], mv[5], mv[6]
+    lim = bottom_angle(c[0], c[1], c[2], ox, oy, oz, ux, uy, uz, TWO_PI)
+    if lim < theta_eps:
+        lim = INF
+    ev = EV_BOTTOM
+    s1x, s1y, s1z = pivot_position(g1, g_other, g_sx, g_sy, fpos)
+    if kind == 2:
+        s2x, s2y, s2z = pivot_position(g2, g_other, g_sx, g_sy, fpos)
+    wall_mz = 0.0
+    if kind == 3:
+        w = -1 - g_other[g2]
+        wall_mz = walls[w, 2]
+    for k in range(nk):
+        g = ck_group[k]
+        if g != g1 and g != g2:
+            continue
+        i = ck_sphere[k]
+        px, py, pz = P[i, 0], P[i, 1], P[i, 2]
+        # free fall opens a sphere contact once its body sphere is below the pivot
+        if g_other[g] >= 0 and (kind != 3 or wall_mz < 0.0):
+            sx, sy, sz = pivot_position(g, g_other, g_sx, g_sy, fpos)
+            t = height_crossing_angle(px, py, pz, sz, ox, oy, oz, ux, uy, uz, lim)
+            if theta_eps <= t < lim:
+                lim, ev = t, EV_RELEASE
+        if kind == 2:
+            # the swing about one pivot starts to open the contacts of the other
+            if g == g2:
+                t = pivot_release_angle(c[0], c[1], c[2], px, py, pz, s1x, s1y, s1z, s2x, s2y, s2z,
+                                        ux, uy, uz, lim)
+            else:
+                t = pivot_release_angle(c[0], c[1], c[2], px, py, pz, s2x, s2y, s2z, s1x, s1y, s1z,
+                                        ux, uy, uz, lim)
+            if theta_eps <= t < lim:
+                lim, ev = t, EV_RELEASE
+        elif kind == 3:
+            w = -1 - g_other[g2]
+            if g == g2:
+                # the swing about the sphere pivot starts to open the wall contact
+                t = wall_release_angle(c[0], c[1], c[2], px, py, pz, s1x, s1y, s1z,
+                                       walls[w, 0], walls[w, 1], walls[w, 2], lim)
+            else:
+                # the slide along the wall starts to open the sphere contact
+                mx, my, mz = walls[w, 0], walls[w, 1], walls[w, 2]
+                dx, dy, dz = mz * mx, mz * my, mz * mz - 1.0
+                n = math.sqrt(dx * dx + dy * dy + dz * dz)
+                t = INF
+                if n > 1e-12:
+                    t = direction_release_angle(px, py, pz, s1x, s1y, s1z, dx / n, dy / n, dz / n,
+                                                ux, uy, uz, lim)
+            if theta_eps <= t < lim:
+                lim, ev = t, EV_RELEASE
+    return lim, ev
+
+
+@njit(cache=True, nogil=True)
+def _contact_index(i, j, sx, sy, ck_sphere, ck_other, ck_sx, ck_sy, nk):
+    for k in range(nk):
+        if ck_sphere[k] == i and ck_other[k] == j and ck_sx[k] == sx and ck_sy[k] == sy:
+            return k
+    return -1
+
+
+@njit(cache=True, nogil=True)
+def _consider(t, i, j, sx, sy, best, tie_eps, tie_i, tie_j, tie_sx, tie_sy, tie_t, ntie):
+    """Keep the earliest event and every event within ``tie_eps`` of it (simultaneous
+    contacts). Returns ``(best, ntie)``."""
+    if t > best + tie_eps:
+        return best, ntie
+    if t < best:
+        best = t
+        # drop ties that are no longer within reach of the new best
+        n = 0
+        for q in range(ntie):
+            if tie_t[q] <= best + tie_eps:
+                tie_i[n], tie_j[n], tie_sx[n], tie_sy[n], tie_t[n] = tie_i[q], tie_j[q], tie_sx[q], tie_sy[q], tie_t[q]
+                n += 1
+        ntie = n
+    for q in range(ntie):
+        if tie_i[q] == i and tie_j[q] == j and tie_sx[q] == sx and tie_sy[q] == sy:
+            if t < tie_t[q]:
+                tie_t[q] = t
+            return best, ntie
+    if ntie < tie_i.shape[0]:
+        tie_i[ntie], tie_j[ntie], tie_sx[ntie], tie_sy[ntie], tie_t[ntie] = i, j, sx, sy, t
+        ntie += 1
+    return best, ntie
+
+
+@njit(cache=True, nogil=True)
+def rotation_contacts(mv, lim, P, A, m, kept1, kept2, ck_sphere, ck_other, ck_sx, ck_sy, ck_group, nk,
+                      gi, gf, head, nxt, fpos, frad, walls, cand_idx, cand_sx, cand_sy,
+                      tie_i, tie_j, tie_sx, tie_sy, tie_t, theta_eps, tie_eps, counters):
+    """Earliest new contact of the rotation ``mv`` within ``[0, lim]``.
+
+    Returns ``(status, angle, ntie)``: ``angle = inf`` when no contact comes before ``lim``;
+    the contacts reached at that angle (ties included) are in ``tie_*``. Contacts already
+    touching but not kept are opening: their roots closer than ``theta_eps`` are the one they
+    are leaving, not a new contact.
+    """
+    ux, uy, uz = mv[1], mv[2], mv[3]
+    ox, oy, oz = mv[4], mv[5], mv[6]
+    best = INF
+    ntie = 0
+    search = lim
+    for i in range(m):
+        for w in range(walls.shape[0]):
+            j = -1 - w
+            k = _contact_index(i, j, 0.0, 0.0, ck_sphere, ck_other, ck_sx, ck_sy, nk)
+            if k >= 0 and (ck_group[k] == kept1 or ck_group[k] == kept2):
+                continue
+            t = plane_contact_angle(P[i, 0], P[i, 1], P[i, 2], A[i], walls[w, 0], walls[w, 1], walls[w, 2],
+                                    walls[w, 3], ox, oy, oz, ux, uy, uz, search)
+            if k >= 0 and t < theta_eps:
+                continue
+            best, ntie = _consider(t, i, j, 0.0, 0.0, best, tie_eps, tie_i, tie_j, tie_sx, tie_sy, tie_t, ntie)
+    if best < search:
+        search = best
+    # the largest distance of a body sphere from the axis sets the window angle
+    rax = 0.0
+    for i in range(m):
+        par, q0, q1, q2, w0, w1, w2 = decompose(P[i, 0], P[i, 1], P[i, 2], ox, oy, oz, ux, uy, uz)
+        r = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2)
+        if r > rax:
+            rax = r
+    cell = min(gf[3], gf[4], gf[5])
+    rmax = gf[8]
+    t0 = 0.0
+    while t0 < search:
+        t1 = search if rax * (search - t0) <= cell else t0 + cell / rax
+        counters[C_WINDOWS] += 1
+        half = 0.5 * (t1 - t0)
+        cm, sm = math.cos(t0 + half), math.sin(t0 + half)
+        for i in range(m):
+            par, q0, q1, q2, w0, w1, w2 = decompose(P[i, 0], P[i, 1], P[i, 2], ox, oy, oz, ux, uy, uz)
+            rr = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2)
+            mx = ox + par * ux + q0 * cm + w0 * sm
+            my = oy + par * uy + q1 * cm + w1 * sm
+            mz = oz + par * uz + q2 * cm + w2 * sm
+            reach = rr * half + A[i] + rmax
+            n = gather(gi, gf, head, nxt, mx - reach, mx + reach, my - reach, my + reach, mz - reach, mz + reach,
+                       cand_idx, cand_sx, cand_sy, 0)
+            if n < 0:
+                return 3, 0.0, 0
+            for q in range(n):
+                j = cand_idx[q]
+                sx, sy = cand_sx[q], cand_sy[q]
+                k = _contact_index(i, j, sx, sy, ck_sphere, ck_other, ck_sx, ck_sy, nk)
+                if k >= 0 and (ck_group[k] == kept1 or ck_group[k] == kept2):
+                    continue
+                t = sphere_contact_angle(P[i, 0], P[i, 1], P[i, 2], fpos[j, 0] + sx, fpos[j, 1] + sy, fpos[j, 2],
+                                         A[i] + frad[j], ox, oy, oz, ux, uy, uz, search)
+                if k >= 0 and t < theta_eps:
+                    continue
+                best, ntie = _consider(t, i, j, sx, sy, best, tie_eps, tie_i, tie_j, tie_sx, tie_sy, tie_t, ntie)
+        if best < search:
+            search = best
+        t0 = t1
+    return 0, best, ntie
+
+
+@njit(cache=True, nogil=True)
+def translation_contacts(mv, lim, P, A, m, ck_sphere, ck_other, ck_sx, ck_sy, nk,
+                         gi, gf, head, nxt, fpos, frad, walls, cand_idx, cand_sx, cand_sy,
+                         tie_i, tie_j, tie_sx, tie_sy, tie_t, tie_eps, counters):
+    """Earliest new contact of the translation along the unit vector ``mv[1:4]`` within
+    ``[0, lim]`` (``lim`` may be infinite: then the search ends where the body would leave the
+    grid downward, and ``inf`` is returned). Current contacts are all opening or kept and a
+    straight line never meets a sphere or plane it is leaving, so they are skipped."""
+    vx, vy, vz = mv[1], mv[2], mv[3]
+    best = INF
+    ntie = 0
+    for i in range(m):
+        for w in range(walls.shape[0]):
+            j = -1 - w
+            if _contact_index(i, j, 0.0, 0.0, ck_sphere, ck_other, ck_sx, ck_sy, nk) >= 0:
+                continue
+            t = plane_contact_distance(P[i, 0], P[i, 1], P[i, 2], A[i], walls[w, 0], walls[w, 1], walls[w, 2],
+                                       walls[w, 3], vx, vy, vz)
+            best, ntie = _consider(t, i, j, 0.0, 0.0, best, tie_eps, tie_i, tie_j, tie_sx, tie_sy, tie_t, ntie)
+    search = min(lim, best)
+    # below the lowest cell nothing can be met: bound the search there
+    if not math.isfinite(search) and vz < 0.0:
+        zmin = INF
+        for i in range(m):
+            if P[i, 2] - A[i] < zmin:
+                zmin = P[i, 2] - A[i]
+        search = max(0.0, (zmin - gf[2] + 2.0 * gf[8] + gf[5]) / -vz)
+    if not math.isfinite(search):
+        return 0, INF, 0
+    cell = min(gf[3], gf[4], gf[5])
+    rmax = gf[8]
+    t0 = 0.0
+    while t0 < search:
+        t1 = min(search, t0 + cell)
+        counters[C_WINDOWS] += 1
+        for i in range(m):
+            xa, ya, za = P[i, 0] + t0 * vx, P[i, 1] + t0 * vy, P[i, 2] + t0 * vz
+            xb, yb, zb = P[i, 0] + t1 * vx, P[i, 1] + t1 * vy, P[i, 2] + t1 * vz
+            reach = A[i] + rmax
+            n = gather(gi, gf, head, nxt, min(xa, xb) - reach, max(xa, xb) + reach, min(ya, yb) - reach,
+                       max(ya, yb) + reach, min(za, zb) - reach, max(za, zb) + reach, cand_idx, cand_sx, cand_sy, 0)
+            if n < 0:
+                return 3, 0.0, 0
+            for q in range(n):
+                j = cand_idx[q]
+                sx, sy = cand_sx[q], cand_sy[q]
+                if _contact_index(i, j, sx, sy, ck_sphere, ck_other, ck_sx, ck_sy, nk) >= 0:
+                    continue
+                t = sphere_contact_distance(P[i, 0], P[i, 1], P[i, 2], fpos[j, 0] + sx, fpos[j, 1] + sy, fpos[j, 2],
+                                            A[i] + frad[j], vx, vy, vz)
+                best, ntie = _consider(t, i, j, sx, sy, best, tie_eps, tie_i, tie_j, tie_sx, tie_sy, tie_t, ntie)
+        if best < search:
+            search = best
+        t0 = t1
+    if best > lim:
+        return 0, INF, 0
+    return 0, best, ntie

@@ -1,0 +1,228 @@
+"""Closed-form geometry of SDBD motions (one place for every formula).
+
+All functions are numba-jitted, take and return plain floats or small arrays, and are the
+single source of these formulas for the engine, its tests and the exporters.
+
+Every event of a rotation reduces to "a linear trigonometric function of the rotation
+angle crosses zero upward": ``f(θ) = a cos θ + b sin θ + c``. :func:`first_upcrossing`
+solves that one equation; the other functions only build ``(a, b, c)``.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+TWO_PI = 2.0 * math.pi
+INF = math.inf
+
+
+@njit(cache=True, nogil=True)
+def first_upcrossing(a, b, c, theta_max):
+    """Smallest ``θ`` in ``(0, theta_max]`` at which ``a cos θ + b sin θ + c`` crosses zero
+    going from negative to positive; ``inf`` when there is none.
+
+    Writing ``f = R cos(θ - φ) + c`` with ``R = hypot(a, b)``, ``φ = atan2(b, a)``, the
+    roots are ``θ = φ ± α`` with ``α = arccos(-c / R)``; the upward crossing is ``φ - α``.
+    ``α`` is evaluated as ``atan2(sqrt((R - c)(R + c)), -c)``, which keeps full relative
+    accuracy away from tangency; at tangency (``|c| = R``) the function only touches zero and
+    there is no crossing.
+    """
+    r = math.hypot(a, b)
+    if not (r > abs(c)):
+        return INF
+    phi = math.atan2(b, a)
+    alpha = math.atan2(math.sqrt((r - c) * (r + c)), -c)
+    th = phi - alpha
+    while th < 0.0:
+        th += TWO_PI
+    while th >= TWO_PI:
+        th -= TWO_PI
+    if th <= theta_max:
+        return th
+    return INF
+
+
+@njit(cache=True, nogil=True)
+def cross(a0, a1, a2, b0, b1, b2):
+    return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
+
+
+@njit(cache=True, nogil=True)
+def decompose(px, py, pz, ox, oy, oz, ux, uy, uz):
+    """Split ``p - O`` into its component along the unit axis ``u`` and the rest.
+
+    Returns ``(par, perp_x, perp_y, perp_z, w_x, w_y, w_z)`` with ``w = u × perp``; then
+    ``p(θ) = O + par u + perp cos θ + w sin θ``.
+    """
+    dx, dy, dz = px - ox, py - oy, pz - oz
+    par = dx * ux + dy * uy + dz * uz
+    qx, qy, qz = dx - par * ux, dy - par * uy, dz - par * uz
+    wx, wy, wz = cross(ux, uy, uz, qx, qy, qz)
+    return par, qx, qy, qz, wx, wy, wz
+
+
+@njit(cache=True, nogil=True)
+def rotate_point(px, py, pz, ox, oy, oz, ux, uy, uz, cs, sn):
+    """Rotate ``p`` by the angle with cosine ``cs`` and sine ``sn`` about the unit axis ``u``
+    through ``O`` (right-handed)."""
+    par, qx, qy, qz, wx, wy, wz = decompose(px, py, pz, ox, oy, oz, ux, uy, uz)
+    return (ox + par * ux + qx * cs + wx * sn,
+            oy + par * uy + qy * cs + wy * sn,
+            oz + par * uz + qz * cs + wz * sn)
+
+
+@njit(cache=True, nogil=True)
+def sphere_contact_angle(px, py, pz, qx, qy, qz, touch, ox, oy, oz, ux, uy, uz, theta_max):
+    """Angle at which a sphere centred at ``p`` (rotating about axis ``u`` through ``O``)
+    first touches a fixed sphere centred at ``q`` with ``|p - q| = touch``; ``inf`` if it
+    does not within ``theta_max``.
+
+    ``|p(θ) - q|² - touch² = C - A cos θ - B sin θ`` with ``A = 2 p⊥·q⊥``,
+    ``B = 2 u·(p⊥ × q⊥)``, ``C = (p∥ - q∥)² + |p⊥|² + |q⊥|² - touch²``; the entering root is
+    the upward crossing of ``A cos θ + B sin θ - C``.
+    """
+    pa, p0, p1, p2, _, _, _ = decompose(px, py, pz, ox, oy, oz, ux, uy, uz)
+    qa, q0, q1, q2, _, _, _ = decompose(qx, qy, qz, ox, oy, oz, ux, uy, uz)
+    c0, c1, c2 = cross(p0, p1, p2, q0, q1, q2)
+    A = 2.0 * (p0 * q0 + p1 * q1 + p2 * q2)
+    B = 2.0 * (ux * c0 + uy * c1 + uz * c2)
+    dpar = pa - qa
+    C = dpar * dpar + (p0 * p0 + p1 * p1 + p2 * p2) + (q0 * q0 + q1 * q1 + q2 * q2) - touch * touch
+    return first_upcrossing(A, B, -C, theta_max)
+
+
+@njit(cache=True, nogil=True)
+def plane_contact_angle(px, py, pz, a, mx, my, mz, h, ox, oy, oz, ux, uy, uz, theta_max):
+    """Angle at which a sphere (centre ``p``, radius ``a``) rotating about ``u`` through ``O``
+    first touches the plane ``m·x = h`` from its positive side; ``inf`` if not within
+    ``theta_max``. The gap ``m·p(θ) - h - a`` is linear in ``cos θ, sin θ``."""
+    par, q0, q1, q2, w0, w1, w2 = decompose(px, py, pz, ox, oy, oz, ux, uy, uz)
+    mo = mx * ox + my * oy + mz * oz
+    mu = mx * ux + my * uy + mz * uz
+    mq = mx * q0 + my * q1 + mz * q2
+    mw = mx * w0 + my * w1 + mz * w2
+    return first_upcrossing(-mq, -mw, h + a - mo - par * mu, theta_max)
+
+
+@njit(cache=True, nogil=True)
+def height_crossing_angle(px, py, pz, height, ox, oy, oz, ux, uy, uz, theta_max):
+    """Angle at which the point ``p`` rotating about ``u`` through ``O`` first passes *below*
+    the height ``height`` (``p_z`` crossing downward)."""
+    par, q0, q1, q2, w0, w1, w2 = decompose(px, py, pz, ox, oy, oz, ux, uy, uz)
+    return first_upcrossing(-q2, -w2, height - oz - par * uz, theta_max)
+
+
+@njit(cache=True, nogil=True)
+def bottom_angle(cx, cy, cz, ox, oy, oz, ux, uy, uz, theta_max):
+    """Angle at which the point ``c`` rotating about ``u`` through ``O`` reaches the lowest
+    point of its circle (``dc_z/dθ`` crossing zero upward)."""
+    par, q0, q1, q2, w0, w1, w2 = decompose(cx, cy, cz, ox, oy, oz, ux, uy, uz)
+    # c_z(θ) = const + q_z cos θ + w_z sin θ  ->  dc_z/dθ = w_z cos θ - q_z sin θ
+    return first_upcrossing(w2, -q2, 0.0, theta_max)
+
+
+@njit(cache=True, nogil=True)
+def pivot_release_angle(cx, cy, cz, px, py, pz, s1x, s1y, s1z, s2x, s2y, s2z, ux, uy, uz, theta_max):
+    """Rotating about the line through pivots ``s1`` and ``s2`` (unit direction ``u``): the angle
+    at which the single-pivot swing about ``s1`` starts to open the contact of the moving
+    sphere centred at ``p`` with the pivot ``s2``.
+
+    With ``c' = c - s1``, ``r' = p - s1``, ``s' = s2 - s1`` the swing's opening rate of that
+    contact is proportional (with a positive factor) to ``s'_z (c'·r') - r'_z (c'·s')``. Both
+    dot products are invariant under the rotation, so the release is "``r'_z`` reaches a fixed
+    height" and the crossing is upward in the rate.
+    """
+    cpx, cpy, cpz = cx - s1x, cy - s1y, cz - s1z
+    rx, ry, rz = px - s1x, py - s1y, pz - s1z
+    sx, sy, sz = s2x - s1x, s2y - s1y, s2z - s1z
+    cr = cpx * rx + cpy * ry + cpz * rz
+    cs = cpx * sx + cpy * sy + cpz * sz
+    par, q0, q1, q2, w0, w1, w2 = decompose(px, py, pz, s1x, s1y, s1z, ux, uy, uz)
+    # r'_z(θ) = par u_z + q_z cos θ + w_z sin θ;  f = s'_z cr - r'_z(θ) cs
+    return first_upcrossing(-q2 * cs, -w2 * cs, sz * cr - par * uz * cs, theta_max)
+
+
+@njit(cache=True, nogil=True)
+def wall_release_angle(cx, cy, cz, px, py, pz, sx, sy, sz, mx, my, mz, theta_max):
+    """Rotating about the axis ``m`` (a wall normal) through the sphere pivot ``s``: the angle at
+    which the single-pivot swing about ``s`` starts to open the contact of the sphere centred at
+    ``p`` with the wall. The opening rate is proportional to ``(m·c') r'_z - m_z (c'·r')``
+    (``c' = c - s``, ``r' = p - s``), the limit of :func:`pivot_release_angle` for a pivot at
+    infinity in direction ``-m``."""
+    cpx, cpy, cpz = cx - sx, cy - sy, cz - sz
+    rx, ry, rz = px - sx, py - sy, pz - sz
+    mc = mx * cpx + my * cpy + mz * cpz
+    cr = cpx * rx + cpy * ry + cpz * rz
+    par, q0, q1, q2, w0, w1, w2 = decompose(px, py, pz, sx, sy, sz, mx, my, mz)
+    return first_upcrossing(mc * q2, mc * w2, mc * par * mz - mz * cr, theta_max)
+
+
+@njit(cache=True, nogil=True)
+def direction_release_angle(px, py, pz, sx, sy, sz, dx, dy, dz, ux, uy, uz, theta_max):
+    """Rotating about ``u`` through the pivot ``s``: the angle at which a translation along
+    ``d`` starts to open the contact at ``s`` of the sphere centred at ``p``, i.e. the upward
+    crossing of ``d·(p(θ) - s)``."""
+    par, q0, q1, q2, w0, w1, w2 = decompose(px, py, pz, sx, sy, sz, ux, uy, uz)
+    return first_upcrossing(dx * q0 + dy * q1 + dz * q2, dx * w0 + dy * w1 + dz * w2,
+                            par * (dx * ux + dy * uy + dz * uz), theta_max)
+
+
+@njit(cache=True, nogil=True)
+def sphere_contact_distance(px, py, pz, qx, qy, qz, touch, vx, vy, vz):
+    """Distance ``t >= 0`` a sphere centred at ``p`` translates along the unit vector ``v``
+    before its centre is at ``touch`` from ``q``; ``inf`` if it never gets there moving
+    forward (or is moving away).
+
+    ``|Δ + t v|² = touch²`` with ``Δ = p - q``; the entering root ``t = cc / (-b + sqrt(b² - cc))``
+    (``b = v·Δ``, ``cc = |Δ|² - touch²``) is the cancellation-free form of ``-b - sqrt(b² - cc)``.
+    For free fall (``v = -e_z``) it equals ``z_p - z_q - sqrt(touch² - ρ²)``.
+    """
+    dx, dy, dz = px - qx, py - qy, pz - qz
+    b = vx * dx + vy * dy + vz * dz
+    if b >= 0.0:
+        return INF
+    cc = dx * dx + dy * dy + dz * dz - touch * touch
+    disc = b * b - cc
+    if disc <= 0.0:
+        return INF
+    if cc < 0.0:
+        # already closer than ``touch``: a current contact (handled by the caller) or an
+        # overlap (reported by the caller), never an event
+        return INF
+    return cc / (-b + math.sqrt(disc))
+
+
+@njit(cache=True, nogil=True)
+def plane_contact_distance(px, py, pz, a, mx, my, mz, h, vx, vy, vz):
+    """Distance a sphere translating along ``v`` travels before touching the plane ``m·x = h``."""
+    mv = mx * vx + my * vy + mz * vz
+    if mv >= 0.0:
+        return INF
+    t = (h + a - (mx * px + my * py + mz * pz)) / mv
+    if t < 0.0:
+        return INF
+    return t
+
+
+@njit(cache=True, nogil=True)
+def quat_mul(a, b):
+    """Hamilton product of quaternions ``(w, x, y, z)``."""
+    out = np.empty(4)
+    out[0] = a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3]
+    out[1] = a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2]
+    out[2] = a[0] * b[2] - a[1] * b[3] + a[2] * b[0] + a[3] * b[1]
+    out[3] = a[0] * b[3] + a[1] * b[2] - a[2] * b[1] + a[3] * b[0]
+    return out
+
+
+@njit(cache=True, nogil=True)
+def quat_rotate(q, vx, vy, vz):
+    """Rotate the vector ``v`` by the unit quaternion ``q``."""
+    w, x, y, z = q[0], q[1], q[2], q[3]
+    # t = 2 q_vec × v ; v' = v + w t + q_vec × t
+    tx, ty, tz = cross(x, y, z, vx, vy, vz)
+    tx, ty, tz = 2.0 * tx, 2.0 * ty, 2.0 * tz
+    cx, cy, cz = cross(x, y, z, tx, ty, tz)
+    return vx + w * tx + cx, vy + w * ty + cy, vz + w * tz + cz

@@ -1,0 +1,347 @@
+"""The jitted deposition loop: drop, descend event by event, freeze, insert.
+
+:func:`run` deposits bodies ``k0 .. k1-1`` into preallocated, fixed-capacity buffers and
+returns a status; when a buffer is full it stops *before* the body that needs more room, the
+caller grows the buffer and calls again from that body. Because every random draw of a body
+comes from its own counter-based stream (``rng.stream(seed, body, attempt)``) the result is
+bit-for-bit the same however the run is split.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from . import rng
+from .events import EV_BOTTOM, EV_CONTACT, EV_RELEASE, rotation_contacts, rotation_limit, translation_contacts
+from .geometry import INF, TWO_PI, quat_mul, quat_rotate
+from .grid import cell_z, column_top, insert
+from .motion import (C_BOTTOMS, C_CONTACT_EVENTS, C_EVENTS, C_FLOOR_ONLY, C_FROZEN_GUARD, C_GUARD, C_HANG_ONE,
+                     C_HANG_TWO, C_MAX_EVENTS, C_OVERLAP, C_REDROPS, C_RELEASES, C_STICKY, contact_gap, displace,
+                     select)
+
+# status codes
+ST_OK = 0
+ST_SPHERES_FULL = 1
+ST_GRID_FULL = 2
+ST_CAND_FULL = 3
+ST_CONTACTS_FULL = 4
+ST_GUARD = 5
+ST_FELL_OUT = 6
+ST_NO_FIT = 7
+ST_TOO_MANY_CONTACTS = 8
+
+GUARD_REDROP, GUARD_FREEZE, GUARD_ERROR = 0, 1, 2
+DEBUG = False
+
+
+@njit(cache=True, nogil=True)
+def _draw_body(st, tpl_cum, tpl_size_kind, tpl_size_par):
+    u = rng.uniform(st)
+    t = 0
+    while t < tpl_cum.shape[0] - 1 and u >= tpl_cum[t]:
+        t += 1
+    kind = tpl_size_kind[t]
+    par = tpl_size_par[t]
+    scale = 1.0
+    if kind == 1:
+        scale = 1.0 + par * (2.0 * rng.uniform(st) - 1.0)
+    elif kind == 2:
+        while True:
+            z = rng.normal(st)
+            if abs(z) <= 4.0:
+                break
+        scale = math.exp(par * z)
+    return t, scale
+
+
+@njit(cache=True, nogil=True)
+def _place(st, t, scale, q, tpl_pts, tpl_rad, tpl_off, region, walls, gi, gf, col_top, margin, rel, P, A, gx, gy):
+    """Draw a horizontal position where the body fits and put it just above everything below.
+    Returns ``(ok, m, cx, cy, cz)``."""
+    a0 = tpl_off[t]
+    m = tpl_off[t + 1] - a0
+    for i in range(m):
+        x, y, z = quat_rotate(q, tpl_pts[a0 + i, 0] * scale, tpl_pts[a0 + i, 1] * scale, tpl_pts[a0 + i, 2] * scale)
+        rel[i, 0], rel[i, 1], rel[i, 2] = x, y, z
+        A[i] = tpl_rad[a0 + i] * scale
+    nw = walls.shape[0]
+    cx = region[0] + (region[1] - region[0]) * rng.uniform(st)
+    cy = region[2] + (region[3] - region[2]) * rng.uniform(st)
+    if not math.isnan(gx):
+        cx, cy = gx, gy
+    # fits laterally: vertical walls and the cylinder
+    for i in range(m):
+        px, py = cx + rel[i, 0], cy + rel[i, 1]
+        for w in range(nw):
+            if abs(walls[w, 2]) < 1e-12:
+                if walls[w, 0] * px + walls[w, 1] * py - walls[w, 3] < A[i]:
+                    return False, m, cx, cy, 0.0
+        if region[4] > 0.0:
+            if math.hypot(px - region[5], py - region[6]) + A[i] > region[7]:
+                return False, m, cx, cy, 0.0
+    # above every column top and every upward-facing wall
+    rmax = gf[8]
+    cz = -INF
+    for i in range(m):
+        px, py = cx + rel[i, 0], cy + rel[i, 1]
+        reach = A[i] + rmax
+        top = column_top(gi, gf, col_top, px - reach, px + reach, py - reach, py + reach)
+        need = top + A[i] + margin - rel[i, 2]
+        if need > cz:
+            cz = need
+        for w in range(nw):
+            mz = walls[w, 2]
+            if mz > 1e-12:
+                need = (walls[w, 3] + A[i] + margin - walls[w, 0] * px - walls[w, 1] * py) / mz - rel[i, 2]
+                if need > cz:
+                    cz = need
+    if not math.isfinite(cz):
+        # nothing below at all: start at the bottom of the grid (the fall will report it)
+        cz = gf[2]
+    for i in range(m):
+        P[i, 0], P[i, 1], P[i, 2] = cx + rel[i, 0], cy + rel[i, 1], cz + rel[i, 2]
+        for w in range(nw):
+            if walls[w, 2] < -1e-12:
+                if walls[w, 0] * P[i, 0] + walls[w, 1] * P[i, 1] + walls[w, 2] * P[i, 2] - walls[w, 3] < A[i]:
+                    return False, m, cx, cy, cz
+    return True, m, cx, cy, cz
+
+
+@njit(cache=True, nogil=True)
+def _group(ck_other, ck_sx, ck_sy, ck_group, nk, g_other, g_sx, g_sy):
+    ng = 0
+    for k in range(nk):
+        found = -1
+        for g in range(ng):
+            if g_other[g] == ck_other[k] and g_sx[g] == ck_sx[k] and g_sy[g] == ck_sy[k]:
+                found = g
+                break
+        if found < 0:
+            g_other[ng], g_sx[ng], g_sy[ng] = ck_other[k], ck_sx[k], ck_sy[k]
+            found = ng
+            ng += 1
+        ck_group[k] = found
+    return ng
+
+
+@njit(cache=True, nogil=True)
+def _apply(mv, step, P, m, c, q):
+    for i in range(m):
+        P[i, 0], P[i, 1], P[i, 2] = displace(mv, step, P[i, 0], P[i, 1], P[i, 2])
+    c[0], c[1], c[2] = displace(mv, step, c[0], c[1], c[2])
+    if mv[0] != 0.0:
+        h = 0.5 * step
+        s = math.sin(h)
+        r = np.empty(4)
+        r[0], r[1], r[2], r[3] = math.cos(h), mv[1] * s, mv[2] * s, mv[3] * s
+        qn = quat_mul(r, q)
+        nrm = math.sqrt(qn[0] ** 2 + qn[1] ** 2 + qn[2] ** 2 + qn[3] ** 2)
+        for d in range(4):
+            q[d] = qn[d] / nrm
+
+
+@njit(cache=True, nogil=True)
+def run(k0, k1, seed, iparams, fparams, tpl_pts, tpl_rad, tpl_off, tpl_cum, tpl_size_kind, tpl_size_par, tpl_bound,
+        region, walls, gi, gf, head, nxt, col_top, fpos, frad, nfix, body_tpl, body_scale, body_com, body_quat,
+        body_off, contact_off, contact_sph, contact_other, counters, cand_idx, cand_sx, cand_sy, mcap,
+        given_xy, given_q):
+    """Deposit bodies ``k0 .. k1-1``. Returns ``(status, k)``: ``k`` is the first body not
+    deposited. ``nfix[0]`` is the number of fixed spheres (boundary + deposited).
+
+    ``given_xy`` (N, 2) and ``given_q`` (N, 4) prescribe drop positions and orientations
+    (NaN: draw it); arrays of length 0 prescribe nothing."""
+    max_events, guard_policy, sticky_wall, max_redrops = iparams[0], iparams[1], iparams[2], iparams[3]
+    tol_touch, tol_rate, tol_steep, trial, overlap_bound, margin = (fparams[0], fparams[1], fparams[2],
+                                                                    fparams[3], fparams[4], fparams[5])
+    kcap = 4096
+    P = np.empty((mcap, 3))
+    A = np.empty(mcap)
+    rel = np.empty((mcap, 3))
+    c = np.empty(3)
+    ck_sphere = np.empty(kcap, np.int64)
+    ck_other = np.empty(kcap, np.int64)
+    ck_sx = np.empty(kcap)
+    ck_sy = np.empty(kcap)
+    ck_group = np.empty(kcap, np.int64)
+    g_other = np.empty(kcap, np.int64)
+    g_sx = np.empty(kcap)
+    g_sy = np.empty(kcap)
+    ntie_cap = 64
+    tie_i = np.empty(ntie_cap, np.int64)
+    tie_j = np.empty(ntie_cap, np.int64)
+    tie_sx = np.empty(ntie_cap)
+    tie_sy = np.empty(ntie_cap)
+    tie_t = np.empty(ntie_cap)
+    for k in range(k0, k1):
+        attempt = 0
+        while True:
+            st = rng.stream(seed, k, attempt)
+            t, scale = _draw_body(st, tpl_cum, tpl_size_kind, tpl_size_par)
+            q = rng.random_quaternion(st)
+            gx, gy = np.nan, np.nan
+            if given_xy.shape[0] > k and attempt == 0:
+                gx, gy = given_xy[k, 0], given_xy[k, 1]
+            if given_q.shape[0] > k and attempt == 0 and not math.isnan(given_q[k, 0]):
+                for d in range(4):
+                    q[d] = given_q[k, d]
+            ok = False
+            for tries in range(100000):
+                ok, m, cx, cy, cz = _place(st, t, scale, q, tpl_pts, tpl_rad, tpl_off, region, walls, gi, gf, col_top,
+                                           margin * scale * tpl_bound[t], rel, P, A, gx, gy)
+                if ok or not math.isnan(gx):
+                    break
+                q = rng.random_quaternion(st)
+            if not ok:
+                return ST_NO_FIT, k
+            if nfix[0] + m > fpos.shape[0]:
+                return ST_SPHERES_FULL, k
+            c[0], c[1], c[2] = cx, cy, cz
+            bscale = scale * tpl_bound[t]
+            touch = tol_touch
+            theta_eps = 1e-7
+            nk = 0
+            events = 0
+            guard = False
+            while True:
+                ng = _group(ck_other, ck_sx, ck_sy, ck_group, nk, g_other, g_sx, g_sy)
+                sticky = False
+                if sticky_wall >= 0:
+                    for kk in range(nk):
+                        if ck_other[kk] == -1 - sticky_wall:
+                            sticky = True
+                if sticky:
+                    counters[C_STICKY] += 1
+                    break
+                kind, g1, g2, mv = select(c, P, A, m, ck_sphere, ck_other, ck_sx, ck_sy, ck_group, nk, g_other,
+                                          g_sx, g_sy, ng, fpos, frad, walls, bscale, tol_rate, tol_steep, trial,
+                                          st, counters)
+                if kind < 0:
+                    break
+                if events >= max_events:
+                    guard = True
+                    break
+                events += 1
+                counters[C_EVENTS] += 1
+                tie_eps = 4.0 * touch * bscale
+                if mv[0] != 0.0:
+                    lim, lim_ev = rotation_limit(kind, g1, g2, mv, c, P, ck_sphere, ck_group, nk, g_other, g_sx,
+                                                 g_sy, fpos, walls, theta_eps)
+                    status, step, ntie = rotation_contacts(mv, lim, P, A, m, g1, g2, ck_sphere, ck_other, ck_sx,
+                                                           ck_sy, ck_group, nk, gi, gf, head, nxt, fpos, frad,
+                                                           walls, cand_idx, cand_sx, cand_sy, tie_i, tie_j, tie_sx,
+                                                           tie_sy, tie_t, theta_eps, tie_eps / mv[7], counters)
+                    if status != 0:
+                        return ST_CAND_FULL, k
+                    lim_dbg = lim_ev
+                    if step <= lim:
+                        ev = EV_CONTACT
+                    else:
+                        step, ev, ntie = lim, lim_ev, 0
+                        if not math.isfinite(step):
+                            step = TWO_PI
+                else:
+                    status, step, ntie = translation_contacts(mv, INF, P, A, m, ck_sphere, ck_other, ck_sx, ck_sy,
+                                                              nk, gi, gf, head, nxt, fpos, frad, walls, cand_idx,
+                                                              cand_sx, cand_sy, tie_i, tie_j, tie_sx, tie_sy, tie_t,
+                                                              tie_eps, counters)
+                    if status != 0:
+                        return ST_CAND_FULL, k
+                    if not math.isfinite(step):
+                        return ST_FELL_OUT, k
+                    ev = EV_CONTACT
+                    lim_dbg = 0
+                if DEBUG:
+                    print('body', k, 'ev', events, 'kind', kind, g1, g2, 'step', step, 'evtype', ev, 'lim', lim_dbg,
+                          'nk', nk, 'c', c[0], c[1], c[2])
+                _apply(mv, step, P, m, c, q)
+                if ev == EV_CONTACT:
+                    counters[C_CONTACT_EVENTS] += 1
+                elif ev == EV_RELEASE:
+                    counters[C_RELEASES] += 1
+                else:
+                    counters[C_BOTTOMS] += 1
+                # new contact set: old contacts still touching, plus the contacts reached
+                n_new = 0
+                for kk in range(nk):
+                    i = ck_sphere[kk]
+                    gap = contact_gap(kk, P, A, ck_sphere, ck_other, ck_sx, ck_sy, fpos, frad, walls,
+                                      P[i, 0], P[i, 1], P[i, 2])
+                    if gap <= touch * A[i]:
+                        ck_sphere[n_new], ck_other[n_new], ck_sx[n_new], ck_sy[n_new] = (ck_sphere[kk], ck_other[kk],
+                                                                                          ck_sx[kk], ck_sy[kk])
+                        n_new += 1
+                nk = n_new
+                for qq in range(ntie):
+                    if nk >= kcap:
+                        return ST_TOO_MANY_CONTACTS, k
+                    ck_sphere[nk], ck_other[nk], ck_sx[nk], ck_sy[nk] = tie_i[qq], tie_j[qq], tie_sx[qq], tie_sy[qq]
+                    i = tie_i[qq]
+                    gap = contact_gap(nk, P, A, ck_sphere, ck_other, ck_sx, ck_sy, fpos, frad, walls,
+                                      P[i, 0], P[i, 1], P[i, 2])
+                    if gap < -overlap_bound * A[i]:
+                        counters[C_OVERLAP] += 1
+                    if gap <= touch * A[i] or tie_t[qq] == step:
+                        nk += 1
+            if guard:
+                counters[C_GUARD] += 1
+                if guard_policy == GUARD_REDROP and attempt < max_redrops:
+                    counters[C_REDROPS] += 1
+                    attempt += 1
+                    continue
+                if guard_policy == GUARD_ERROR or guard_policy == GUARD_REDROP:
+                    return ST_GUARD, k
+                counters[C_FROZEN_GUARD] += 1
+            break
+        if events > counters[C_MAX_EVENTS]:
+            counters[C_MAX_EVENTS] = events
+        # classify the frozen state
+        ng = _group(ck_other, ck_sx, ck_sy, ck_group, nk, g_other, g_sx, g_sy)
+        n_sphere_pivots = 0
+        for g in range(ng):
+            if g_other[g] >= 0:
+                n_sphere_pivots += 1
+        if n_sphere_pivots == 0:
+            counters[C_FLOOR_ONLY] += 1
+        elif ng == 1:
+            counters[C_HANG_ONE] += 1
+        elif ng == 2:
+            counters[C_HANG_TWO] += 1
+        # room for it?
+        n0 = nfix[0]
+        for i in range(m):
+            if cell_z(gf, P[i, 2]) >= gi[2]:
+                return ST_GRID_FULL, k
+        if contact_off[k] + nk > contact_sph.shape[0]:
+            return ST_CONTACTS_FULL, k
+        # wrap into the periodic cell: the centre of mass first, the spheres with it
+        sx = 0.0
+        sy = 0.0
+        if gi[3]:
+            sx = -math.floor(c[0] / gf[6]) * gf[6]
+        if gi[4]:
+            sy = -math.floor(c[1] / gf[7]) * gf[7]
+        for i in range(m):
+            x = P[i, 0] + sx
+            y = P[i, 1] + sy
+            if gi[3]:
+                x -= math.floor(x / gf[6]) * gf[6]
+            if gi[4]:
+                y -= math.floor(y / gf[7]) * gf[7]
+            fpos[n0 + i, 0], fpos[n0 + i, 1], fpos[n0 + i, 2] = x, y, P[i, 2]
+            frad[n0 + i] = A[i]
+            insert(gi, gf, head, nxt, col_top, fpos, frad, n0 + i)
+        nfix[0] = n0 + m
+        body_tpl[k] = t
+        body_scale[k] = scale
+        body_com[k, 0], body_com[k, 1], body_com[k, 2] = c[0] + sx, c[1] + sy, c[2]
+        for d in range(4):
+            body_quat[k, d] = q[d]
+        body_off[k + 1] = body_off[k] + m
+        co = contact_off[k]
+        for kk in range(nk):
+            contact_sph[co + kk] = ck_sphere[kk]
+            contact_other[co + kk] = ck_other[kk]
+        contact_off[k + 1] = co + nk
+    return ST_OK, k1

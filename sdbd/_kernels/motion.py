@@ -1,0 +1,311 @@
+"""Motion selection (the steepest allowed motion) and the events that end a motion.
+
+A body's contacts are grouped by *pivot*: one fixed sphere (with a periodic image shift) or
+one wall. Candidate motions keep the contacts of at most two pivots closed:
+
+=====  =====================================  ==================================
+kind   kept pivots                            motion
+=====  =====================================  ==================================
+0      none                                   translation straight down
+1      sphere s                               rotation about ``e_z × (c - s)`` through s
+2      spheres s1, s2                         rotation about the line s1–s2
+3      sphere s, wall m                       rotation about ``m`` through s
+4      wall m                                 translation ``-(e_z - m_z m)``
+5      walls m1, m2                           translation along ``m1 × m2``
+=====  =====================================  ==================================
+
+A motion is *allowed* when it lowers the centre of mass and opens every other contact; the
+tests are first order, then second order where the first is neutral, then a trial step
+``Δφ`` where both are neutral (each resolution counted).
+
+Motion parameters travel in a float array ``mv``: ``[rot, ux, uy, uz, ox, oy, oz, rref,
+drawn]`` (``rot`` = 1 for rotations; ``u`` the unit axis or direction; ``O`` a point on the
+axis; ``rref`` the speed normalisation: at unit parameter rate no point moves faster than 1;
+``drawn`` = 1 when a first-order tie of the axis or sense was resolved by a seeded draw).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from . import rng
+from .geometry import cross, rotate_point
+
+# counters (indices into the int64 counter array)
+C_EVENTS = 0
+C_CONTACT_EVENTS = 1
+C_RELEASES = 2
+C_BOTTOMS = 3
+C_SECOND_ORDER = 4
+C_TRIAL_STEP = 5
+C_RANDOM_AXIS = 6
+C_GUARD = 7
+C_REDROPS = 8
+C_HANG_ONE = 9
+C_HANG_TWO = 10
+C_STICKY = 11
+C_OVERLAP = 12
+C_WINDOWS = 13
+C_FLOOR_ONLY = 14
+C_MAX_EVENTS = 15
+C_FROZEN_GUARD = 16
+N_COUNTERS = 17
+
+COUNTER_NAMES = (
+    "events", "contact_events", "releases", "bottom_events", "second_order_resolutions",
+    "trial_step_resolutions", "random_axis_resolutions", "guard_hits", "redrops",
+    "frozen_one_pivot", "frozen_two_pivots", "sticky_freezes", "overlap_violations",
+    "search_windows", "frozen_walls_only", "max_events_one_body", "frozen_by_guard",
+)
+
+
+@njit(cache=True, nogil=True)
+def pivot_position(g, g_other, g_sx, g_sy, fpos):
+    j = g_other[g]
+    return fpos[j, 0] + g_sx[g], fpos[j, 1] + g_sy[g], fpos[j, 2]
+
+
+@njit(cache=True, nogil=True)
+def _rref(P, A, m, cx, cy, cz, ox, oy, oz):
+    r = math.sqrt((cx - ox) ** 2 + (cy - oy) ** 2 + (cz - oz) ** 2)
+    for i in range(m):
+        d = math.sqrt((P[i, 0] - ox) ** 2 + (P[i, 1] - oy) ** 2 + (P[i, 2] - oz) ** 2) + A[i]
+        if d > r:
+            r = d
+    return r
+
+
+@njit(cache=True, nogil=True)
+def velocity(mv, x, y, z):
+    """Velocity and acceleration of the point ``x`` under motion ``mv`` at unit parameter rate
+    scaled by ``1 / rref`` (so speeds are at most 1)."""
+    if mv[0] == 0.0:
+        return mv[1], mv[2], mv[3], 0.0, 0.0, 0.0
+    w = 1.0 / mv[7]
+    dx, dy, dz = x - mv[4], y - mv[5], z - mv[6]
+    vx, vy, vz = cross(mv[1], mv[2], mv[3], dx, dy, dz)
+    par = dx * mv[1] + dy * mv[2] + dz * mv[3]
+    px, py, pz = dx - par * mv[1], dy - par * mv[2], dz - par * mv[3]
+    return vx * w, vy * w, vz * w, -px * w * w, -py * w * w, -pz * w * w
+
+
+@njit(cache=True, nogil=True)
+def displace(mv, step, x, y, z):
+    """Position of ``x`` after the motion by ``step`` (radians, or length for translations)."""
+    if mv[0] == 0.0:
+        return x + step * mv[1], y + step * mv[2], z + step * mv[3]
+    return rotate_point(x, y, z, mv[4], mv[5], mv[6], mv[1], mv[2], mv[3], math.cos(step), math.sin(step))
+
+
+@njit(cache=True, nogil=True)
+def contact_gap(k, P, A, ck_sphere, ck_other, ck_sx, ck_sy, fpos, frad, walls, x, y, z):
+    """Gap of contact ``k`` if its body sphere were centred at ``(x, y, z)``."""
+    j = ck_other[k]
+    a = A[ck_sphere[k]]
+    if j >= 0:
+        qx, qy, qz = fpos[j, 0] + ck_sx[k], fpos[j, 1] + ck_sy[k], fpos[j, 2]
+        return math.sqrt((x - qx) ** 2 + (y - qy) ** 2 + (z - qz) ** 2) - a - frad[j]
+    w = -1 - j
+    return walls[w, 0] * x + walls[w, 1] * y + walls[w, 2] * z - walls[w, 3] - a
+
+
+@njit(cache=True, nogil=True)
+def contact_rates(mv, k, P, A, ck_sphere, ck_other, ck_sx, ck_sy, fpos, frad, walls, bscale):
+    """First and (normalised) second derivative of the gap of contact ``k`` along ``mv``."""
+    i = ck_sphere[k]
+    px, py, pz = P[i, 0], P[i, 1], P[i, 2]
+    vx, vy, vz, ax, ay, az = velocity(mv, px, py, pz)
+    j = ck_other[k]
+    scale = mv[7] if mv[0] != 0.0 else bscale
+    if j >= 0:
+        nx, ny, nz = px - fpos[j, 0] - ck_sx[k], py - fpos[j, 1] - ck_sy[k], pz - fpos[j, 2]
+        d = math.sqrt(nx * nx + ny * ny + nz * nz)
+        nx, ny, nz = nx / d, ny / d, nz / d
+        g1 = nx * vx + ny * vy + nz * vz
+        g2 = (vx * vx + vy * vy + vz * vz - g1 * g1) / d + nx * ax + ny * ay + nz * az
+        return g1, g2 * scale
+    w = -1 - j
+    g1 = walls[w, 0] * vx + walls[w, 1] * vy + walls[w, 2] * vz
+    g2 = walls[w, 0] * ax + walls[w, 1] * ay + walls[w, 2] * az
+    return g1, g2 * scale
+
+
+@njit(cache=True, nogil=True)
+def build_motion(kind, g1, g2, g_other, g_sx, g_sy, fpos, walls, c, P, A, m, tol, st):
+    """Build the motion ``mv`` of ``kind`` for pivots ``g1``, ``g2``. Returns ``(ok, mv)``;
+    ``ok`` is False when the motion does not exist (parallel walls, a horizontal wall alone, a
+    vertical rotation axis) — such a motion cannot lower the centre of mass."""
+    mv = np.zeros(9)
+    cx, cy, cz = c[0], c[1], c[2]
+    if kind == 0:
+        mv[3] = -1.0
+        mv[7] = 1.0
+        return True, mv
+    if kind == 4 or kind == 5:
+        wa = -1 - g_other[g1]
+        mx, my, mz = walls[wa, 0], walls[wa, 1], walls[wa, 2]
+        if kind == 4:
+            dx, dy, dz = mz * mx, mz * my, mz * mz - 1.0
+        else:
+            wb = -1 - g_other[g2]
+            dx, dy, dz = cross(mx, my, mz, walls[wb, 0], walls[wb, 1], walls[wb, 2])
+            if dz > 0.0:
+                dx, dy, dz = -dx, -dy, -dz
+        n = math.sqrt(dx * dx + dy * dy + dz * dz)
+        if n < 1e-12:
+            return False, mv
+        mv[1], mv[2], mv[3] = dx / n, dy / n, dz / n
+        mv[7] = 1.0
+        return True, mv
+    sx, sy, sz = pivot_position(g1, g_other, g_sx, g_sy, fpos)
+    mv[0] = 1.0
+    mv[4], mv[5], mv[6] = sx, sy, sz
+    dx, dy, dz = cx - sx, cy - sy, cz - sz
+    if kind == 1:
+        ux, uy, uz = -dy, dx, 0.0  # e_z × (c - s)
+        n = math.hypot(ux, uy)
+        dn = math.sqrt(dx * dx + dy * dy + dz * dz)
+        if n <= tol * dn:
+            if dz <= 0.0:
+                return False, mv  # hanging straight below the pivot: no swing lowers c
+            # c exactly above the pivot: every horizontal axis is equally steep (second
+            # order); draw one from the body's stream and count it
+            ang = 2.0 * math.pi * rng.uniform(st)
+            ux, uy, n = math.cos(ang), math.sin(ang), 1.0
+            mv[8] = 1.0
+        mv[1], mv[2], mv[3] = ux / n, uy / n, 0.0
+    else:
+        if kind == 2:
+            tx, ty, tz = pivot_position(g2, g_other, g_sx, g_sy, fpos)
+            ux, uy, uz = tx - sx, ty - sy, tz - sz
+        else:
+            w = -1 - g_other[g2]
+            ux, uy, uz = walls[w, 0], walls[w, 1], walls[w, 2]
+        n = math.sqrt(ux * ux + uy * uy + uz * uz)
+        ux, uy, uz = ux / n, uy / n, uz / n
+        if abs(uz) > 1.0 - 1e-14:
+            return False, mv  # vertical axis: c cannot descend
+        vx, vy, vz = cross(ux, uy, uz, dx, dy, dz)
+        vn = math.sqrt(vx * vx + vy * vy + vz * vz)
+        if vz > tol * vn:
+            ux, uy, uz = -ux, -uy, -uz
+        elif vz >= -tol * vn:
+            # c in the vertical plane of the axis: both senses equal to first order
+            par = dx * ux + dy * uy + dz * uz
+            if dz - par * uz <= 0.0:
+                return False, mv  # below the axis: hanging on two
+            if rng.uniform(st) < 0.5:
+                ux, uy, uz = -ux, -uy, -uz
+            mv[8] = 1.0
+        mv[1], mv[2], mv[3] = ux, uy, uz
+    mv[7] = _rref(P, A, m, cx, cy, cz, mv[4], mv[5], mv[6])
+    return True, mv
+
+
+@njit(cache=True, nogil=True)
+def evaluate(mv, kept1, kept2, c, P, A, ck_sphere, ck_other, ck_sx, ck_sy, ck_group, nk,
+             fpos, frad, walls, bscale, tol_rate, tol_steep, trial):
+    """Is ``mv`` allowed? Returns ``(allowed, steepness, n2, n3)``: the numbers of neutral
+    first-order tests decided at second order and by the trial step."""
+    vx, vy, vz, ax, ay, az = velocity(mv, c[0], c[1], c[2])
+    vn = math.sqrt(vx * vx + vy * vy + vz * vz)
+    n2 = 0
+    n3 = 0
+    if vz < -tol_steep:
+        steep = vz / vn
+    elif vz <= tol_steep:
+        scale = mv[7] if mv[0] != 0.0 else bscale
+        if az * scale < -tol_steep:
+            steep = -1e-300
+            n2 += 1
+        else:
+            return False, 0.0, 0, 0
+    else:
+        return False, 0.0, 0, 0
+    step = trial if mv[0] != 0.0 else trial * bscale
+    for k in range(nk):
+        g = ck_group[k]
+        if g == kept1 or g == kept2:
+            continue
+        g1, g2 = contact_rates(mv, k, P, A, ck_sphere, ck_other, ck_sx, ck_sy, fpos, frad, walls, bscale)
+        if g1 > tol_rate:
+            continue
+        if g1 < -tol_rate:
+            return False, 0.0, 0, 0
+        if g2 > tol_rate:
+            n2 += 1
+            continue
+        if g2 < -tol_rate:
+            return False, 0.0, 0, 0
+        i = ck_sphere[k]
+        x, y, z = displace(mv, step, P[i, 0], P[i, 1], P[i, 2])
+        before = contact_gap(k, P, A, ck_sphere, ck_other, ck_sx, ck_sy, fpos, frad, walls, P[i, 0], P[i, 1], P[i, 2])
+        after = contact_gap(k, P, A, ck_sphere, ck_other, ck_sx, ck_sy, fpos, frad, walls, x, y, z)
+        if after > before:
+            n3 += 1
+            continue
+        return False, 0.0, 0, 0
+    return True, steep, n2, n3
+
+
+@njit(cache=True, nogil=True)
+def pair_kind(g1, g2, g_other):
+    """Kind and ordered pivots of the motion keeping pivots ``g1`` and ``g2`` (sphere first)."""
+    s1 = g_other[g1] >= 0
+    s2 = g_other[g2] >= 0
+    if s1 and s2:
+        return 2, g1, g2
+    if s1:
+        return 3, g1, g2
+    if s2:
+        return 3, g2, g1
+    return 5, g1, g2
+
+
+@njit(cache=True, nogil=True)
+def select(c, P, A, m, ck_sphere, ck_other, ck_sx, ck_sy, ck_group, nk, g_other, g_sx, g_sy, ng,
+           fpos, frad, walls, bscale, tol_rate, tol_steep, trial, st, counters):
+    """The steepest allowed motion. Returns ``(kind, g1, g2, mv)``; ``kind = -1`` when none is
+    allowed (the body is stable). The resolutions of the chosen motion are counted."""
+    best_kind, best_g1, best_g2 = -1, -1, -1
+    best_mv = np.zeros(9)
+    best_steep = 0.0
+    best_n2 = 0
+    best_n3 = 0
+    n_single = ng
+    n_total = 1 + ng + ng * (ng - 1) // 2
+    g1 = 0
+    g2 = 1
+    for idx in range(n_total):
+        if idx == 0:
+            kind, a, b = 0, -1, -1
+        elif idx <= n_single:
+            a = idx - 1
+            kind, b = (1 if g_other[a] >= 0 else 4), -1
+        else:
+            kind, a, b = pair_kind(g1, g2, g_other)
+            g2 += 1
+            if g2 == ng:
+                g1 += 1
+                g2 = g1 + 1
+        ok, mv = build_motion(kind, a, b, g_other, g_sx, g_sy, fpos, walls, c, P, A, m, tol_steep, st)
+        if not ok:
+            continue
+        allowed, steep, n2, n3 = evaluate(mv, a, b, c, P, A, ck_sphere, ck_other, ck_sx, ck_sy, ck_group,
+                                          nk, fpos, frad, walls, bscale, tol_rate, tol_steep, trial)
+        # candidates come with fewer kept pivots first; one with more replaces one with fewer
+        # only if it is steeper beyond the tolerance: at a release the freed motion and the
+        # constrained one are tangent (equally steep) and the freed one must win
+        if allowed and (steep < best_steep - tol_steep or (best_kind < 0 and steep < best_steep)):
+            best_kind, best_g1, best_g2, best_mv, best_steep = kind, a, b, mv, steep
+            best_n2, best_n3 = n2, n3
+            if kind == 0:
+                break  # free fall is the steepest motion there is
+    if best_kind >= 0:
+        counters[C_SECOND_ORDER] += best_n2
+        counters[C_TRIAL_STEP] += best_n3
+        if best_mv[8] != 0.0:
+            counters[C_RANDOM_AXIS] += 1
+    return best_kind, best_g1, best_g2, best_mv

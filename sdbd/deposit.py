@@ -1,0 +1,288 @@
+"""``sdbd.deposit``: run steepest descent ballistic deposition for a :class:`~sdbd.Scene`."""
+from __future__ import annotations
+
+import math
+import time
+from typing import Callable
+
+import numpy as np
+
+from .packing import CONTACT_FIXED, CONTACT_SPHERE, CONTACT_WALL, Packing
+from .scene import Scene
+
+__all__ = ["deposit", "DepositionError", "engine_state_bytes"]
+
+
+class DepositionError(RuntimeError):
+    """The deposition could not continue (a body does not fit, fell out, or the event guard
+    stopped the run)."""
+
+
+_GUARD = {"redrop": 0, "freeze": 1, "error": 2}
+#: overlap bound of the invariant tests (fraction of the smaller radius), spec section 7
+OVERLAP_BOUND = 2e-8
+#: a body starts this fraction of its bounding radius above everything below it
+START_MARGIN = 1e-6
+
+
+def _kernels():
+    # imported lazily so that ``import sdbd`` does not pay for numba
+    from ._kernels import grid, loop, motion
+
+    return grid, loop, motion
+
+
+class _State:
+    """The flat, fixed-capacity buffers of one run, grown on demand between kernel calls."""
+
+    def __init__(self, scene: Scene):
+        comps = scene.components
+        self.templates = [c.template for c in comps]
+        tpl_pts = np.concatenate([t.centers for t in self.templates])
+        tpl_rad = np.concatenate([t.radii for t in self.templates])
+        counts = np.array([t.n_spheres for t in self.templates])
+        self.tpl_off = np.zeros(len(counts) + 1, dtype=np.int64)
+        np.cumsum(counts, out=self.tpl_off[1:])
+        self.tpl_pts = np.ascontiguousarray(tpl_pts, dtype=float)
+        self.tpl_rad = np.ascontiguousarray(tpl_rad, dtype=float)
+        self.tpl_cum = np.cumsum([c.fraction for c in comps])
+        self.tpl_cum[-1] = 1.0
+        self.tpl_size_kind = np.array([c.size.code for c in comps], dtype=np.int64)
+        self.tpl_size_par = np.array([c.size.parameter for c in comps], dtype=float)
+        self.tpl_bound = np.array([t.bounding_radius for t in self.templates], dtype=float)
+        self.mcap = int(counts.max())
+
+        lx, ly = scene.base
+        per = scene.periodic
+        fc, fr = scene.fixed_centers, scene.fixed_radii
+        body_rmax = max(float(c.template.radii.max()) * c.size.max_scale for c in comps)
+        rmax = max(body_rmax, float(fr.max()) if len(fr) else 0.0)
+        h = 2.0 * rmax
+        self.walls = np.ascontiguousarray(scene.wall_array(), dtype=float)
+
+        def axis(length, periodic, coords):
+            if periodic:
+                n = max(1, int(math.floor(length / h)))
+                return 0.0, length / n, n
+            lo = min(0.0, float(coords.min()) if len(coords) else 0.0) - h
+            hi = max(length, float(coords.max()) if len(coords) else length) + h
+            n = max(1, int(math.ceil((hi - lo) / h)))
+            return lo, (hi - lo) / n, n
+
+        x0, hx, nx = axis(lx, per[0], fc[:, 0])
+        y0, hy, ny = axis(ly, per[1], fc[:, 1])
+        z0 = min(0.0, float(fc[:, 2].min()) if len(fc) else 0.0) - 2 * h
+        # a first guess of the bed height; the grid grows upward when needed
+        volume = scene.count * scene.mean_body_volume()
+        height = volume / (0.3 * lx * ly) + 4 * h + (float(fc[:, 2].max()) - z0 if len(fc) else 0.0)
+        nz = max(4, int(math.ceil((height - z0) / h)))
+        self.gi = np.array([nx, ny, nz, int(per[0]), int(per[1])], dtype=np.int64)
+        self.gf = np.array([x0, y0, z0, hx, hy, h, lx, ly, 0.0], dtype=float)
+        self.head = np.full(nx * ny * nz, -1, dtype=np.int32)
+        self.col_top = np.full(nx * ny, -np.inf)
+        n_fixed = len(fr)
+        mean_m = float(np.dot(scene.fractions, counts))
+        cap = n_fixed + int(scene.count * mean_m * 1.02) + 4 * self.mcap + 16
+        self.fpos = np.zeros((cap, 3))
+        self.frad = np.zeros(cap)
+        self.nxt = np.full(cap, -1, dtype=np.int32)
+        self.nfix = np.array([n_fixed], dtype=np.int64)
+        n = scene.count
+        self.body_tpl = np.zeros(n, dtype=np.int32)
+        self.body_scale = np.zeros(n)
+        self.body_com = np.zeros((n, 3))
+        self.body_quat = np.zeros((n, 4))
+        self.body_off = np.zeros(n + 1, dtype=np.int64)
+        self.contact_off = np.zeros(n + 1, dtype=np.int64)
+        ccap = max(64, int(n * 3.5) + 64)
+        self.contact_sph = np.zeros(ccap, dtype=np.int32)
+        self.contact_other = np.zeros(ccap, dtype=np.int32)
+        self.cand_idx = np.zeros(4096, dtype=np.int64)
+        self.cand_sx = np.zeros(4096)
+        self.cand_sy = np.zeros(4096)
+        self.n_fixed0 = n_fixed
+        grid, _, motion = _kernels()
+        self.counters = np.zeros(motion.N_COUNTERS, dtype=np.int64)
+        if n_fixed:
+            p = np.array(fc, dtype=float)
+            for a, per_a, length in ((0, per[0], lx), (1, per[1], ly)):
+                if per_a:
+                    p[:, a] -= np.floor(p[:, a] / length) * length
+            self.fpos[:n_fixed] = p
+            self.frad[:n_fixed] = fr
+            for j in range(n_fixed):
+                while not grid.insert(self.gi, self.gf, self.head, self.nxt, self.col_top, self.fpos, self.frad, j):
+                    self.grow_grid()
+        self.region = np.zeros(8)
+        self.region[:4] = [0.0, lx, 0.0, ly]
+        if scene.cylinder is not None:
+            cx, cy, r = scene.cylinder
+            self.region[:] = [cx - r, cx + r, cy - r, cy + r, 1.0, cx, cy, r]
+        tol = scene.tolerances
+        self.iparams = np.array([scene.max_events_per_body, _GUARD[scene.on_guard],
+                                 0 if (scene.sticky_floor and scene.floor) else -1, 100], dtype=np.int64)
+        self.fparams = np.array([tol.touch, tol.rate, tol.steep, tol.trial_angle, OVERLAP_BOUND, START_MARGIN])
+
+    def grow_grid(self):
+        nx, ny, nz = self.gi[:3]
+        extra = max(int(nz), 4)
+        self.head = np.concatenate([self.head, np.full(nx * ny * extra, -1, dtype=np.int32)])
+        self.gi[2] = nz + extra
+
+    def grow_spheres(self):
+        cap = len(self.frad)
+        new = int(cap * 1.5) + 4 * self.mcap
+        self.fpos = np.concatenate([self.fpos, np.zeros((new - cap, 3))])
+        self.frad = np.concatenate([self.frad, np.zeros(new - cap)])
+        self.nxt = np.concatenate([self.nxt, np.full(new - cap, -1, dtype=np.int32)])
+
+    def grow_contacts(self):
+        n = len(self.contact_sph)
+        self.contact_sph = np.concatenate([self.contact_sph, np.zeros(n, dtype=np.int32)])
+        self.contact_other = np.concatenate([self.contact_other, np.zeros(n, dtype=np.int32)])
+
+    def grow_candidates(self):
+        n = 4 * len(self.cand_idx)
+        self.cand_idx = np.zeros(n, dtype=np.int64)
+        self.cand_sx = np.zeros(n)
+        self.cand_sy = np.zeros(n)
+
+    def nbytes(self) -> int:
+        return sum(a.nbytes for a in (self.fpos, self.frad, self.nxt, self.head, self.col_top, self.body_tpl,
+                                      self.body_scale, self.body_com, self.body_quat, self.body_off, self.contact_off,
+                                      self.contact_sph, self.contact_other))
+
+
+def engine_state_bytes(state: "_State") -> int:
+    """Bytes held by the engine's buffers (for the benchmark's bytes-per-sphere figure)."""
+    return state.nbytes()
+
+
+def _run_kernel(scene: Scene, state: _State, progress: Callable[[int, int], None] | None, chunk: int):
+    _, loop, _ = _kernels()
+    k = 0
+    n = scene.count
+    while k < n:
+        k_end = min(n, k + chunk)
+        status, k_next = loop.run(
+            k, k_end, np.uint64(scene.seed), state.iparams, state.fparams, state.tpl_pts, state.tpl_rad,
+            state.tpl_off, state.tpl_cum, state.tpl_size_kind, state.tpl_size_par, state.tpl_bound, state.region,
+            state.walls, state.gi, state.gf, state.head, state.nxt, state.col_top, state.fpos, state.frad,
+            state.nfix, state.body_tpl, state.body_scale, state.body_com, state.body_quat, state.body_off,
+            state.contact_off, state.contact_sph, state.contact_other, state.counters, state.cand_idx,
+            state.cand_sx, state.cand_sy, state.mcap, state.given_xy, state.given_q)
+        k = int(k_next)
+        if status == loop.ST_OK:
+            if progress is not None:
+                progress(k, n)
+            continue
+        if status == loop.ST_SPHERES_FULL:
+            state.grow_spheres()
+        elif status == loop.ST_GRID_FULL:
+            state.grow_grid()
+        elif status == loop.ST_CAND_FULL:
+            state.grow_candidates()
+        elif status == loop.ST_CONTACTS_FULL:
+            state.grow_contacts()
+        elif status == loop.ST_GUARD:
+            raise DepositionError(
+                f"body {k}: the event guard fired (more than {scene.max_events_per_body} events) "
+                f"and on_guard={scene.on_guard!r}")
+        elif status == loop.ST_FELL_OUT:
+            raise DepositionError(f"body {k} fell below everything: the scene has nothing to stop it there")
+        elif status == loop.ST_NO_FIT:
+            raise DepositionError(f"body {k} does not fit in the container in any of 100000 random placements")
+        elif status == loop.ST_TOO_MANY_CONTACTS:
+            raise DepositionError(f"body {k} has more than 4096 simultaneous contacts")
+        else:  # pragma: no cover - a status the kernel does not produce
+            raise DepositionError(f"unknown kernel status {status}")
+
+
+def deposit(scene: Scene, *, progress: Callable[[int, int], None] | None = None, chunk: int = 20000,
+            drop_xy=None, drop_orientations=None) -> Packing:
+    """Deposit ``scene.count`` bodies by steepest descent ballistic deposition.
+
+    Parameters
+    ----------
+    scene : Scene
+        Container, mixture, count, seed and tolerances.
+    progress : callable(done, total), optional
+        Called after every chunk of bodies.
+    chunk : int
+        Bodies per kernel call (only affects how often ``progress`` is called; the result is
+        the same bit for bit whatever the chunk).
+    drop_xy : (n, 2) array_like, optional
+        Prescribed horizontal drop positions of the centre of mass of the first ``n`` bodies
+        (NaN rows: drawn as usual). Used for scenes with known answers.
+    drop_orientations : (n, 4) array_like, optional
+        Prescribed orientation quaternions ``(w, x, y, z)`` (normalised here; NaN rows: drawn).
+
+    Returns
+    -------
+    Packing
+        With counters, run time and the scene in ``meta``.
+    """
+    if not isinstance(scene, Scene):
+        raise TypeError(f"deposit() needs a sdbd.Scene, got {type(scene).__name__}")
+    if chunk < 1:
+        raise ValueError("chunk must be >= 1")
+    given_xy = _given(drop_xy, 2, scene.count, "drop_xy")
+    given_q = _given(drop_orientations, 4, scene.count, "drop_orientations")
+    if len(given_q):
+        norm = np.linalg.norm(given_q, axis=1)
+        ok = ~np.isnan(norm)
+        if np.any(norm[ok] == 0):
+            raise ValueError("drop_orientations contains a zero quaternion")
+        given_q[ok] /= norm[ok, None]
+    t0 = time.perf_counter()
+    state = _State(scene)
+    state.given_xy, state.given_q = given_xy, given_q
+    t_setup = time.perf_counter() - t0
+    t1 = time.perf_counter()
+    _run_kernel(scene, state, progress, chunk)
+    t_run = time.perf_counter() - t1
+    return _to_packing(scene, state, t_setup, t_run)
+
+
+def _given(values, width: int, count: int, what: str) -> np.ndarray:
+    if values is None:
+        return np.zeros((0, width))
+    arr = np.array(values, dtype=float).reshape(-1, width)
+    if len(arr) > count:
+        raise ValueError(f"{what} has {len(arr)} rows but the scene has only {count} bodies")
+    if np.any(np.isinf(arr)):
+        raise ValueError(f"{what} contains inf")
+    return arr
+
+
+def _to_packing(scene: Scene, state: _State, t_setup: float, t_run: float) -> Packing:
+    _, _, motion = _kernels()
+    f0 = state.n_fixed0
+    nf = int(state.nfix[0])
+    n = scene.count
+    pos = state.fpos[f0:nf].copy()
+    rad = state.frad[f0:nf].copy()
+    counts = np.diff(state.body_off)
+    body = np.repeat(np.arange(n, dtype=np.int64), counts)
+    com = state.body_com
+    # spheres were wrapped one by one for the grid; store them unwrapped relative to their body
+    for a in (0, 1):
+        if scene.periodic[a]:
+            length = scene.base[a]
+            d = pos[:, a] - com[body, a]
+            pos[:, a] = com[body, a] + d - length * np.round(d / length)
+    nc = int(state.contact_off[-1])
+    other = state.contact_other[:nc].astype(np.int64)
+    csph = state.body_off[np.repeat(np.arange(n), np.diff(state.contact_off))] + state.contact_sph[:nc]
+    kind = np.where(other < 0, CONTACT_WALL, np.where(other < f0, CONTACT_FIXED, CONTACT_SPHERE))
+    index = np.where(other < 0, -1 - other, np.where(other < f0, other, other - f0))
+    counters = {name: int(v) for name, v in zip(motion.COUNTER_NAMES, state.counters)}
+    meta = {
+        "scene": scene.to_dict(), "counters": counters, "run_seconds": t_run, "setup_seconds": t_setup,
+        "engine_bytes": state.nbytes(), "overlap_bound": OVERLAP_BOUND,
+    }
+    return Packing(pos, rad, body, state.body_tpl.astype(np.int64), com, state.body_quat, scene.base,
+                   scene.periodic, state.templates, body_scale=state.body_scale, walls=scene.wall_array(),
+                   fixed_centers=scene.fixed_centers, fixed_radii=scene.fixed_radii,
+                   contact_offset=state.contact_off, contact_sphere=csph, contact_kind=kind,
+                   contact_index=index, engine="sdbd", meta=meta)
