@@ -81,10 +81,14 @@ class RDF(Analysis):
         nb = int(np.ceil(r_max / width))
         edges = np.linspace(0.0, nb * width, nb + 1)
         r_max = float(edges[-1])
-        if self.region_param is not None:
-            ref_region = bulk.shrunk(r_max, r_max, r_max, periodic=bed.periodic)
-        else:
-            ref_region = Region.bulk(bed, margin=max(self.margin, r_max / d), diameter=d)
+        try:
+            if self.region_param is not None:
+                ref_region = bulk.shrunk(r_max, r_max, r_max, periodic=bed.periodic)
+            else:
+                ref_region = Region.bulk(bed, margin=max(self.margin, r_max / d), diameter=d)
+        except ValueError as exc:
+            raise ValueError(f"no reference region at least r_max = {r_max:.4g} inside the "
+                             f"bed's boundaries ({exc})") from None
         if self.of == "spheres":
             pts = bed.wrapped_centers
             ident = bed.sphere_body
@@ -146,6 +150,7 @@ class RDF(Analysis):
     rdf = result("rdf", "(B,) g(r).")
     counts = result("counts", "(B,) pair counts per bin (references × neighbours).")
     n_reference = result("n_reference", "Number of reference points.")
+    n_points = result("n_points", "Number of points (neighbours) in the bed.")
     density = result("density", "Bulk number density (1 / length³).")
     reference_region = result("reference_region", "Region of the reference points.")
 
@@ -164,7 +169,8 @@ class MDAnalysisRDF(RDF):
     points are shifted inside it, so that no image is ever within ``r_max``. ``InterRDF`` is run
     with ``g1`` = the reference atoms and ``g2`` = all atoms ordered references first, with
     ``exclusion_block=(1, 1)``: pair ``(i, j)`` is dropped when ``i == j`` in group order,
-    which is exactly the self pairs. With ``exclude_same_body``, ``exclude_same="resindices"``.
+    which is exactly the self pairs. With ``exclude_same_body``, ``exclude_same="residue"`` instead (it drops
+    the self pairs as well; MDAnalysis does not accept both options together).
     ``range=(0, r_max)`` is always passed. Only ``results.count`` is used: InterRDF's own
     normalisation divides by the box volume, which is meaningless with padded open axes, so the
     counts are normalised by the bulk density as in :class:`RDF`.
@@ -199,7 +205,9 @@ class MDAnalysisRDF(RDF):
         g2 = u.atoms
         kw = dict(nbins=edges.size - 1, range=(0.0, r_max), exclusion_block=(1, 1))
         if self.exclude_same_body and self.of == "spheres":
-            kw["exclude_same"] = "resindices"
+            # same-residue exclusion removes the self pairs too (MDAnalysis refuses both)
+            del kw["exclusion_block"]
+            kw["exclude_same"] = "residue"
         ana = InterRDF(g1, g2, **kw)
         ana.run()
         return np.asarray(ana.results.count, dtype=np.float64)

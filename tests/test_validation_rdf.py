@@ -1,0 +1,92 @@
+"""g(r): lattice shells, uniform points, partial periodicity, MDAnalysis vs fast path."""
+
+import numpy as np
+import pytest
+
+from validation import RDF, Bed, MDAnalysisRDF, Region
+from validation.testing import fcc_bed, jittered_fcc_bed, random_points_bed
+
+
+def test_fcc_peaks_at_shells_and_coordination():
+    b = fcc_bed((5, 5, 12))
+    g = RDF(r_max=2.2, bin_width=0.013, margin=0.5).compute(b)
+    nz = g.bin_centers[g.counts > 0]
+    shells = np.array([1.0, np.sqrt(2), np.sqrt(3), 2.0])
+    # every non-empty bin holds one shell, every shell is in one bin
+    assert len(nz) == 4
+    np.testing.assert_allclose(nz, shells, atol=0.0066)
+    for r, n in zip((1.1, 1.5, 1.8, 2.1), (12, 18, 42, 54)):
+        assert g.coordination(r) == pytest.approx(n)
+    assert g.density == pytest.approx(np.sqrt(2), rel=0.05)
+
+
+def test_uniform_random_points_g_is_one():
+    b = random_points_bed(n=30000, box=(16.0, 16.0), height=16.0, seed=4)
+    g = RDF(r_max=3.0, bin_width=0.1, margin=0.0, diameter=1.0).compute(b)
+    sel = g.bin_centers > 0.5
+    sigma = 1 / np.sqrt(np.maximum(g.counts[sel], 1))
+    assert np.all(np.abs(g.rdf[sel] - 1) < 5 * sigma + 0.01)
+    assert abs(np.average(g.rdf[sel], weights=g.counts[sel]) - 1) < 0.01
+
+
+def test_partial_periodicity_walls_in_y():
+    rng = np.random.default_rng(1)
+    n = 12000
+    p = rng.uniform(0, 1, (n, 3)) * [16.0, 12.0, 10.0]
+    walls = [[0, 0, 1, 0], [0, 1, 0, 0], [0, -1, 0, -12.0]]
+    b = Bed(p, np.full(n, 0.01), box=(16.0, 12.0), periodic=(True, False), walls=walls)
+    g = RDF(r_max=2.5, bin_width=0.1, margin=0.0, diameter=1.0).compute(b)
+    ref = g.reference_region
+    assert ref.y == pytest.approx((2.5, 9.5)) and ref.x is None
+    sel = g.bin_centers > 0.5
+    assert abs(np.average(g.rdf[sel], weights=g.counts[sel]) - 1) < 0.015
+    m = MDAnalysisRDF(r_max=2.5, bin_width=0.1, margin=0.0, diameter=1.0).compute(b)
+    assert np.abs(m.counts - g.counts).sum() <= 1e-4 * g.counts.sum()
+
+
+def test_mdanalysis_and_fast_paths_agree_on_1e4_spheres():
+    b = jittered_fcc_bed((12, 12, 18), spacing=1.02, jitter=0.05, seed=7)
+    assert b.n_spheres >= 10_000
+    kw = dict(r_max=3.0, bin_width=0.025, margin=1.0)
+    fast = RDF(**kw).compute(b)
+    mda = MDAnalysisRDF(**kw).compute(b)
+    assert fast.n_reference == mda.n_reference > 1000
+    # identical up to float32 rounding at bin edges
+    assert np.abs(mda.counts - fast.counts).sum() <= 1e-4 * fast.counts.sum()
+    np.testing.assert_allclose(mda.rdf, fast.rdf, atol=0.02 * fast.rdf.max())
+    assert fast.rdf[fast.bin_centers > 2.5].mean() == pytest.approx(1.0, abs=0.15)
+
+
+def test_body_centres_and_same_body_exclusion():
+    rng = np.random.default_rng(2)
+    com = rng.uniform(0, 1, (4000, 3)) * [12.0, 12.0, 10.0]
+    ax = rng.normal(size=com.shape)
+    ax /= np.linalg.norm(ax, axis=1, keepdims=True)
+    c = np.concatenate([com - 0.21 * ax, com + 0.21 * ax])
+    body = np.tile(np.arange(4000), 2)
+    b = Bed(c % [12.0, 12.0, 1e9], np.full(8000, 0.01), body, box=(12.0, 12.0),
+            periodic=(True, True), body_com=com)
+    kw = dict(r_max=2.0, bin_width=0.05, margin=0.0, diameter=1.0)
+    spheres = RDF(**kw).compute(b)
+    k = np.searchsorted(spheres.bin_edges, 0.42) - 1
+    assert spheres.counts[k] >= spheres.n_reference  # the intra-body distance 0.42
+    ex = RDF(exclude_same_body=True, **kw).compute(b)
+    assert spheres.counts[k] - ex.counts[k] == spheres.n_reference
+    mex = MDAnalysisRDF(exclude_same_body=True, **kw).compute(b)
+    assert np.abs(mex.counts - ex.counts).sum() <= 2
+    bodies = RDF(of="bodies", **kw).compute(b)
+    assert bodies.n_points == 4000
+    sel = bodies.bin_centers > 0.5
+    assert abs(np.average(bodies.rdf[sel], weights=bodies.counts[sel]) - 1) < 0.03
+
+
+def test_invalid_parameters():
+    b = fcc_bed((3, 3, 6))
+    with pytest.raises(ValueError, match="half the period"):
+        RDF(r_max=3.0, margin=0).compute(b)
+    with pytest.raises(ValueError, match="of must be"):
+        RDF(of="atoms")
+    with pytest.raises(ValueError, match="r_max"):
+        RDF(r_max=-1)
+    with pytest.raises(ValueError, match="reference|bulk"):
+        RDF(r_max=2.0, margin=0, region=Region((3.0, 4.0))).compute(b)
