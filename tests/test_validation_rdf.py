@@ -7,9 +7,10 @@ from validation import RDF, Bed, MDAnalysisRDF, Region
 from validation.testing import fcc_bed, jittered_fcc_bed, random_points_bed
 
 
-def test_fcc_peaks_at_shells_and_coordination():
+@pytest.mark.parametrize("method", ["cells", "ckdtree"])
+def test_fcc_peaks_at_shells_and_coordination(method):
     b = fcc_bed((5, 5, 12))
-    g = RDF(r_max=2.2, bin_width=0.013, margin=0.5).compute(b)
+    g = RDF(r_max=2.2, bin_width=0.013, margin=0.5, method=method).compute(b)
     nz = g.bin_centers[g.counts > 0]
     shells = np.array([1.0, np.sqrt(2), np.sqrt(3), 2.0])
     # every non-empty bin holds one shell, every shell is in one bin
@@ -49,7 +50,9 @@ def test_mdanalysis_and_fast_paths_agree_on_1e4_spheres():
     assert b.n_spheres >= 10_000
     kw = dict(r_max=3.0, bin_width=0.025, margin=1.0)
     fast = RDF(**kw).compute(b)
+    tree = RDF(method="ckdtree", **kw).compute(b)
     mda = MDAnalysisRDF(**kw).compute(b)
+    assert np.abs(tree.counts - fast.counts).sum() <= 1e-5 * fast.counts.sum()
     assert fast.n_reference == mda.n_reference > 1000
     # identical up to float32 rounding at bin edges
     assert np.abs(mda.counts - fast.counts).sum() <= 1e-4 * fast.counts.sum()
@@ -64,7 +67,8 @@ def test_body_centres_and_same_body_exclusion():
     ax /= np.linalg.norm(ax, axis=1, keepdims=True)
     c = np.concatenate([com - 0.21 * ax, com + 0.21 * ax])
     body = np.tile(np.arange(4000), 2)
-    b = Bed(c % [12.0, 12.0, 1e9], np.full(8000, 0.01), body, box=(12.0, 12.0),
+    c[:, :2] %= 12.0
+    b = Bed(c, np.full(8000, 0.01), body, box=(12.0, 12.0),
             periodic=(True, True), body_com=com)
     kw = dict(r_max=2.0, bin_width=0.05, margin=0.0, diameter=1.0)
     spheres = RDF(**kw).compute(b)
@@ -72,8 +76,10 @@ def test_body_centres_and_same_body_exclusion():
     assert spheres.counts[k] >= spheres.n_reference  # the intra-body distance 0.42
     ex = RDF(exclude_same_body=True, **kw).compute(b)
     assert spheres.counts[k] - ex.counts[k] == spheres.n_reference
+    ext = RDF(exclude_same_body=True, method="ckdtree", **kw).compute(b)
+    np.testing.assert_array_equal(ext.counts, ex.counts)
     mex = MDAnalysisRDF(exclude_same_body=True, **kw).compute(b)
-    assert np.abs(mex.counts - ex.counts).sum() <= 2
+    assert np.abs(mex.counts - ex.counts).sum() <= 1e-4 * ex.counts.sum()  # float32 edges
     bodies = RDF(of="bodies", **kw).compute(b)
     assert bodies.n_points == 4000
     sel = bodies.bin_centers > 0.5
@@ -84,9 +90,31 @@ def test_invalid_parameters():
     b = fcc_bed((3, 3, 6))
     with pytest.raises(ValueError, match="half the period"):
         RDF(r_max=3.0, margin=0).compute(b)
+    with pytest.raises(ValueError, match="method"):
+        RDF(method="brute")
     with pytest.raises(ValueError, match="of must be"):
         RDF(of="atoms")
     with pytest.raises(ValueError, match="r_max"):
         RDF(r_max=-1)
     with pytest.raises(ValueError, match="reference|bulk"):
         RDF(r_max=2.0, margin=0, region=Region((3.0, 4.0))).compute(b)
+
+
+def test_small_periodic_cell_list_wraps_every_cell_once():
+    # r_max close to L/2: fewer cells than the neighbour stencil; compare with cKDTree
+    b = random_points_bed(n=3000, box=(5.0, 5.0), height=10.0, seed=9)
+    kw = dict(r_max=2.4, bin_width=0.05, margin=0.0, diameter=1.0)
+    a = RDF(**kw).compute(b)
+    t = RDF(method="ckdtree", **kw).compute(b)
+    assert np.abs(a.counts - t.counts).sum() <= 2
+
+
+def test_far_outlier_does_not_blow_up_the_cell_list():
+    b0 = random_points_bed(n=3000, box=(8.0, 8.0), height=8.0, seed=3)
+    c = np.array(b0.sphere_centers)
+    c[0, 2] = 1e9  # a lost particle far above the bed
+    b = Bed(c, b0.sphere_radii, box=(8.0, 8.0), periodic=(True, True))
+    kw = dict(r_max=1.5, bin_width=0.05, region=Region((0.0, 8.0)), diameter=1.0)
+    a = RDF(**kw).compute(b)
+    t = RDF(method="ckdtree", **kw).compute(b)
+    np.testing.assert_array_equal(a.counts[1:-1], t.counts[1:-1])

@@ -12,9 +12,11 @@ so that g → 1 at large r. Self pairs are excluded; with ``exclude_same_body`` 
 of the same body are excluded too. Periodic axes use the minimum image (``r_max`` must be below
 half the period); z and non-periodic axes never wrap.
 
-Two implementations give the same counts: :class:`RDF` (scipy cKDTree dual-tree counting,
-for beds of 10⁶ spheres) and :class:`MDAnalysisRDF` (``MDAnalysis.analysis.rdf.InterRDF`` with
-explicit self-pair exclusion, for validation-sized beds).
+Three implementations give the same counts: :class:`RDF` with ``method="cells"`` (a parallel
+numba cell-list histogram, the fast path for beds of 10⁶ spheres), :class:`RDF` with
+``method="ckdtree"`` (scipy ``cKDTree.count_neighbors``; exact but too slow at 10⁶), and
+:class:`MDAnalysisRDF` (``MDAnalysis.analysis.rdf.InterRDF`` with explicit self-pair exclusion,
+for validation-sized beds).
 """
 
 from __future__ import annotations
@@ -23,13 +25,14 @@ import numpy as np
 
 from ._base import Analysis, check_positive, result
 from .lib.neighbors import make_tree, min_image
+from .lib.pairhist import pair_histogram
 from .region import Region
 
 __all__ = ["RDF", "MDAnalysisRDF"]
 
 
 class RDF(Analysis):
-    """g(r) with the fast cKDTree path.
+    """g(r), fast paths (numba cell list, or scipy cKDTree).
 
     Parameters
     ----------
@@ -51,11 +54,19 @@ class RDF(Analysis):
     max_reference : int, optional
         Use at most this many reference points, a seeded random subset (speed).
     seed : int
+    method : {"cells", "ckdtree"}
+        ``"cells"`` (default): numba cell-list histogram, parallel (bins ``[r_k, r_{k+1})``);
+        ``"ckdtree"``: scipy ``cKDTree.count_neighbors`` dual-tree counting (bins
+        ``(r_k, r_{k+1}]``), exact too but about 20 times slower at 10⁵ points with 250 bins.
     """
 
     def __init__(self, r_max=None, bin_width=None, of="spheres", margin=3.0, region=None,
-                 diameter=None, exclude_same_body=False, max_reference=None, seed=0):
+                 diameter=None, exclude_same_body=False, max_reference=None, seed=0,
+                 method="cells"):
         super().__init__(margin, region, diameter)
+        if method not in ("cells", "ckdtree"):
+            raise ValueError(f"method must be 'cells' or 'ckdtree', got {method!r}")
+        self.method = method
         self.r_max_param = check_positive("r_max", r_max)
         self.bin_width_param = check_positive("bin_width", bin_width)
         if of not in ("spheres", "bodies"):
@@ -107,11 +118,15 @@ class RDF(Analysis):
         return bed, d, bulk, ref_region, np.ascontiguousarray(pts), ident, ref, edges, rho
 
     def _counts(self, bed, pts, ident, ref, edges):
+        same = self.exclude_same_body and self.of == "spheres"
+        if self.method == "cells":
+            return pair_histogram(pts, ref, edges, bed.box, bed.periodic,
+                                  ident=ident if same else None)
         all_tree = make_tree(pts, bed)
         ref_tree = make_tree(pts[ref], bed)
         cum = ref_tree.count_neighbors(all_tree, edges, cumulative=True).astype(np.float64)
         counts = np.diff(cum)  # (0, r] minus self pairs at distance 0
-        if self.exclude_same_body and self.of == "spheres":
+        if same:
             counts -= self._same_body_counts(bed, pts, ident, ref, edges)
         return counts
 
