@@ -16,7 +16,7 @@ from .geometry import (INF, TWO_PI, bottom_angle, decompose, direction_release_a
                        pivot_release_angle, plane_contact_angle, plane_contact_distance, sphere_contact_angle,
                        sphere_contact_distance, wall_release_angle)
 from .grid import gather
-from .motion import C_WINDOWS, pivot_position
+from .motion import C_CANDIDATES, C_WINDOWS, pivot_position
 
 EV_CONTACT = 1
 EV_RELEASE = 2
@@ -175,9 +175,16 @@ def rotation_contacts(mv, lim, P, A, m, kept1, kept2, ck_sphere, ck_other, ck_sx
                        cand_idx, cand_sx, cand_sy, 0)
             if n < 0:
                 return 3, 0.0, 0
+            counters[C_CANDIDATES] += n
+            arc = rr * half + A[i]
             for q in range(n):
                 j = cand_idx[q]
                 sx, sy = cand_sx[q], cand_sy[q]
+                # the window's arc lies in the ball of radius rr*half around its midpoint
+                dx, dy, dz = fpos[j, 0] + sx - mx, fpos[j, 1] + sy - my, fpos[j, 2] - mz
+                lim2 = arc + frad[j]
+                if dx * dx + dy * dy + dz * dz > lim2 * lim2:
+                    continue
                 k = _contact_index(i, j, sx, sy, ck_sphere, ck_other, ck_sx, ck_sy, nk)
                 if k >= 0 and (ck_group[k] == kept1 or ck_group[k] == kept2):
                     continue
@@ -235,9 +242,21 @@ def translation_contacts(mv, lim, P, A, m, ck_sphere, ck_other, ck_sx, ck_sy, nk
                        max(ya, yb) + reach, min(za, zb) - reach, max(za, zb) + reach, cand_idx, cand_sx, cand_sy, 0)
             if n < 0:
                 return 3, 0.0, 0
+            counters[C_CANDIDATES] += n
             for q in range(n):
                 j = cand_idx[q]
                 sx, sy = cand_sx[q], cand_sy[q]
+                # closest approach of the window's segment to q must be within a + b
+                ex, ey, ez = fpos[j, 0] + sx - xa, fpos[j, 1] + sy - ya, fpos[j, 2] - za
+                along = ex * vx + ey * vy + ez * vz
+                if along < 0.0:
+                    along = 0.0
+                elif along > t1 - t0:
+                    along = t1 - t0
+                ex, ey, ez = ex - along * vx, ey - along * vy, ez - along * vz
+                lim2 = A[i] + frad[j]
+                if ex * ex + ey * ey + ez * ez > lim2 * lim2:
+                    continue
                 if _contact_index(i, j, sx, sy, ck_sphere, ck_other, ck_sx, ck_sy, nk) >= 0:
                     continue
                 t = sphere_contact_distance(P[i, 0], P[i, 1], P[i, 2], fpos[j, 0] + sx, fpos[j, 1] + sy, fpos[j, 2],

@@ -51,23 +51,24 @@ C_WINDOWS = 13
 C_FLOOR_ONLY = 14
 C_MAX_EVENTS = 15
 C_FROZEN_GUARD = 16
-N_COUNTERS = 17
+C_CANDIDATES = 17
+N_COUNTERS = 18
 
 COUNTER_NAMES = (
     "events", "contact_events", "releases", "bottom_events", "second_order_resolutions",
     "trial_step_resolutions", "random_axis_resolutions", "guard_hits", "redrops",
     "frozen_one_pivot", "frozen_two_pivots", "sticky_freezes", "overlap_violations",
-    "search_windows", "frozen_walls_only", "max_events_one_body", "frozen_by_guard",
+    "search_windows", "frozen_walls_only", "max_events_one_body", "frozen_by_guard", "candidates_examined",
 )
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def pivot_position(g, g_other, g_sx, g_sy, fpos):
     j = g_other[g]
     return fpos[j, 0] + g_sx[g], fpos[j, 1] + g_sy[g], fpos[j, 2]
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def _rref(P, A, m, cx, cy, cz, ox, oy, oz):
     r = math.sqrt((cx - ox) ** 2 + (cy - oy) ** 2 + (cz - oz) ** 2)
     for i in range(m):
@@ -77,7 +78,7 @@ def _rref(P, A, m, cx, cy, cz, ox, oy, oz):
     return r
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def velocity(mv, x, y, z):
     """Velocity and acceleration of the point ``x`` under motion ``mv`` at unit parameter rate
     scaled by ``1 / rref`` (so speeds are at most 1)."""
@@ -91,7 +92,7 @@ def velocity(mv, x, y, z):
     return vx * w, vy * w, vz * w, -px * w * w, -py * w * w, -pz * w * w
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def displace(mv, step, x, y, z):
     """Position of ``x`` after the motion by ``step`` (radians, or length for translations)."""
     if mv[0] == 0.0:
@@ -99,7 +100,7 @@ def displace(mv, step, x, y, z):
     return rotate_point(x, y, z, mv[4], mv[5], mv[6], mv[1], mv[2], mv[3], math.cos(step), math.sin(step))
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def contact_gap(k, P, A, ck_sphere, ck_other, ck_sx, ck_sy, fpos, frad, walls, x, y, z):
     """Gap of contact ``k`` if its body sphere were centred at ``(x, y, z)``."""
     j = ck_other[k]
@@ -111,7 +112,7 @@ def contact_gap(k, P, A, ck_sphere, ck_other, ck_sx, ck_sy, fpos, frad, walls, x
     return walls[w, 0] * x + walls[w, 1] * y + walls[w, 2] * z - walls[w, 3] - a
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def contact_rates(mv, k, P, A, ck_sphere, ck_other, ck_sx, ck_sy, fpos, frad, walls, bscale):
     """First and (normalised) second derivative of the gap of contact ``k`` along ``mv``."""
     i = ck_sphere[k]
@@ -132,17 +133,16 @@ def contact_rates(mv, k, P, A, ck_sphere, ck_other, ck_sx, ck_sy, fpos, frad, wa
     return g1, g2 * scale
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def build_motion(kind, g1, g2, g_other, g_sx, g_sy, fpos, walls, c, P, A, m, tol, st):
-    """Build the motion ``mv`` of ``kind`` for pivots ``g1``, ``g2``. Returns ``(ok, mv)``;
+    """Build the motion of ``kind`` for pivots ``g1``, ``g2``. Returns ``(ok, mv)`` with ``mv``
+    a 9-tuple (see the module docstring; a tuple, so that trying candidates allocates nothing).
     ``ok`` is False when the motion does not exist (parallel walls, a horizontal wall alone, a
-    vertical rotation axis) — such a motion cannot lower the centre of mass."""
-    mv = np.zeros(9)
+    vertical rotation axis, hanging below the pivots) — such a motion cannot lower ``c``."""
+    none = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0)
     cx, cy, cz = c[0], c[1], c[2]
     if kind == 0:
-        mv[3] = -1.0
-        mv[7] = 1.0
-        return True, mv
+        return True, (0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 1.0, 0.0)
     if kind == 4 or kind == 5:
         wa = -1 - g_other[g1]
         mx, my, mz = walls[wa, 0], walls[wa, 1], walls[wa, 2]
@@ -155,27 +155,24 @@ def build_motion(kind, g1, g2, g_other, g_sx, g_sy, fpos, walls, c, P, A, m, tol
                 dx, dy, dz = -dx, -dy, -dz
         n = math.sqrt(dx * dx + dy * dy + dz * dz)
         if n < 1e-12:
-            return False, mv
-        mv[1], mv[2], mv[3] = dx / n, dy / n, dz / n
-        mv[7] = 1.0
-        return True, mv
+            return False, none
+        return True, (0.0, dx / n, dy / n, dz / n, 0.0, 0.0, 0.0, 1.0, 0.0)
     sx, sy, sz = pivot_position(g1, g_other, g_sx, g_sy, fpos)
-    mv[0] = 1.0
-    mv[4], mv[5], mv[6] = sx, sy, sz
     dx, dy, dz = cx - sx, cy - sy, cz - sz
+    drawn = 0.0
     if kind == 1:
         ux, uy, uz = -dy, dx, 0.0  # e_z × (c - s)
         n = math.hypot(ux, uy)
         dn = math.sqrt(dx * dx + dy * dy + dz * dz)
         if n <= tol * dn:
             if dz <= 0.0:
-                return False, mv  # hanging straight below the pivot: no swing lowers c
+                return False, none  # hanging straight below the pivot: no swing lowers c
             # c exactly above the pivot: every horizontal axis is equally steep (second
             # order); draw one from the body's stream and count it
             ang = 2.0 * math.pi * rng.uniform(st)
             ux, uy, n = math.cos(ang), math.sin(ang), 1.0
-            mv[8] = 1.0
-        mv[1], mv[2], mv[3] = ux / n, uy / n, 0.0
+            drawn = 1.0
+        ux, uy = ux / n, uy / n
     else:
         if kind == 2:
             tx, ty, tz = pivot_position(g2, g_other, g_sx, g_sy, fpos)
@@ -186,7 +183,7 @@ def build_motion(kind, g1, g2, g_other, g_sx, g_sy, fpos, walls, c, P, A, m, tol
         n = math.sqrt(ux * ux + uy * uy + uz * uz)
         ux, uy, uz = ux / n, uy / n, uz / n
         if abs(uz) > 1.0 - 1e-14:
-            return False, mv  # vertical axis: c cannot descend
+            return False, none  # vertical axis: c cannot descend
         vx, vy, vz = cross(ux, uy, uz, dx, dy, dz)
         vn = math.sqrt(vx * vx + vy * vy + vz * vz)
         if vz > tol * vn:
@@ -195,16 +192,15 @@ def build_motion(kind, g1, g2, g_other, g_sx, g_sy, fpos, walls, c, P, A, m, tol
             # c in the vertical plane of the axis: both senses equal to first order
             par = dx * ux + dy * uy + dz * uz
             if dz - par * uz <= 0.0:
-                return False, mv  # below the axis: hanging on two
+                return False, none  # below the axis: hanging on two
             if rng.uniform(st) < 0.5:
                 ux, uy, uz = -ux, -uy, -uz
-            mv[8] = 1.0
-        mv[1], mv[2], mv[3] = ux, uy, uz
-    mv[7] = _rref(P, A, m, cx, cy, cz, mv[4], mv[5], mv[6])
-    return True, mv
+            drawn = 1.0
+    rref = _rref(P, A, m, cx, cy, cz, sx, sy, sz)
+    return True, (1.0, ux, uy, uz, sx, sy, sz, rref, drawn)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def evaluate(mv, kept1, kept2, c, P, A, ck_sphere, ck_other, ck_sx, ck_sy, ck_group, nk,
              fpos, frad, walls, bscale, tol_rate, tol_steep, trial):
     """Is ``mv`` allowed? Returns ``(allowed, steepness, n2, n3)``: the numbers of neutral
@@ -250,7 +246,7 @@ def evaluate(mv, kept1, kept2, c, P, A, ck_sphere, ck_other, ck_sx, ck_sy, ck_gr
     return True, steep, n2, n3
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def pair_kind(g1, g2, g_other):
     """Kind and ordered pivots of the motion keeping pivots ``g1`` and ``g2`` (sphere first)."""
     s1 = g_other[g1] >= 0
@@ -270,7 +266,7 @@ def select(c, P, A, m, ck_sphere, ck_other, ck_sx, ck_sy, ck_group, nk, g_other,
     """The steepest allowed motion. Returns ``(kind, g1, g2, mv)``; ``kind = -1`` when none is
     allowed (the body is stable). The resolutions of the chosen motion are counted."""
     best_kind, best_g1, best_g2 = -1, -1, -1
-    best_mv = np.zeros(9)
+    best_mv = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0)
     best_steep = 0.0
     best_n2 = 0
     best_n3 = 0
