@@ -79,7 +79,7 @@ def test_body_contact_points_and_distinct_neighbors():
     assert co.z_sphere == pytest.approx(6 / 5)
 
 
-def test_rattlers_iterative():
+def test_rattlers_single_pass_and_iterative():
     # a sphere on the floor with 3 neighbours around it, and an isolated sphere
     c = np.array([[5.0, 5.0, 0.5], [6.0, 5.0, 0.5], [4.5, 5 + np.sqrt(3) / 2, 0.5],
                   [4.5, 5 - np.sqrt(3) / 2, 0.5], [1.0, 1.0, 5.0]])
@@ -88,8 +88,16 @@ def test_rattlers_iterative():
     # outer spheres: 1 neighbour + floor = 2 -> not rattlers; the isolated one is
     assert list(co.rattlers) == [False, False, False, False, True]
     co = Coordination(region=ALL, rattler_min=3).compute(b)
+    assert list(co.rattlers) == [False, True, True, True, True]
+    co = Coordination(region=ALL, rattler_min=3, rattler_iterative=True).compute(b)
     # outer spheres removed first, then the centre loses its neighbours
     assert co.rattlers.all()
+
+
+def test_stacked_bed_has_no_rattler_cascade():
+    # a lattice bed: the top layer has fewer contacts but must not make everything a rattler
+    co = Coordination(margin=1.5).compute(fcc_bed((4, 4, 8)))
+    assert co.rattler_fraction == 0.0 and co.rattlers.sum() == 0
 
 
 def test_bulk_selection_and_errors():

@@ -269,6 +269,11 @@ class Bed:
     cylinder = property(lambda self: self._cyl, doc="(cx, cy, R) or None.")
 
     @property
+    def has_body_axis(self):
+        """True when the bed carries explicit ``body_axis`` vectors."""
+        return self._bax is not None
+
+    @property
     def n_spheres(self):
         """Number of body spheres M."""
         return self._c.shape[0]

@@ -40,16 +40,19 @@ class Coordination(Analysis):
         See :class:`validation._base.Analysis`.
     rattler_min : int
         A body with fewer than ``rattler_min`` contact points in total (other bodies, fixed
-        spheres and walls) is a rattler; rattlers are removed iteratively (their contacts
-        no longer count for their neighbours). Default 4 (= d+1, the minimum for a
-        frictionless sphere in 3D). Rattlers *are* included in ``z_sphere`` / ``z_body``;
-        ``z_body_nonrattler`` excludes them.
+        spheres and walls) is a rattler. Default 3: under gravity a frictional body needs
+        three supports (every SDBD body has at least three). Rattlers *are* included in
+        ``z_sphere`` / ``z_body``; ``z_body_nonrattler`` excludes them.
+    rattler_iterative : bool
+        Remove rattlers iteratively (their contacts no longer count for their neighbours), as
+        for jammed packings (Donev et al.). Off by default: in a bed with a free surface the
+        removal cascades down from the top layer (whose bodies have exactly their supports).
     block_height : float
         Height of the z-slab blocks for the standard errors, in diameters (default 2.5).
     """
 
     def __init__(self, contact_tol=DEFAULT_CONTACT_TOL, margin=3.0, region=None, diameter=None,
-                 rattler_min=4, block_height=2.5):
+                 rattler_min=3, rattler_iterative=False, block_height=2.5):
         super().__init__(margin, region, diameter)
         try:
             tol = float(contact_tol)
@@ -63,6 +66,7 @@ class Coordination(Analysis):
         if int(rattler_min) != rattler_min or rattler_min < 0:
             raise ValueError(f"rattler_min must be an integer >= 0, got {rattler_min!r}")
         self.rattler_min = int(rattler_min)
+        self.rattler_iterative = bool(rattler_iterative)
         self.block_height = check_positive("block_height", block_height, allow_none=False)
 
     def compute(self, bed):
@@ -162,7 +166,8 @@ class Coordination(Analysis):
         return self
 
     def _rattlers(self, N, bi, bj, boundary):
-        """Iterative removal of bodies with fewer than ``rattler_min`` contact points."""
+        """Bodies with fewer than ``rattler_min`` contact points (removed iteratively when
+        ``rattler_iterative``)."""
         alive = np.ones(N, dtype=bool)
         if self.rattler_min == 0:
             return ~alive
@@ -170,9 +175,9 @@ class Coordination(Analysis):
             ok = alive[bi] & alive[bj]
             z = (np.bincount(bi[ok], minlength=N) + np.bincount(bj[ok], minlength=N) + boundary)
             new = alive & (z < self.rattler_min)
-            if not new.any():
-                return ~alive
             alive &= ~new
+            if not new.any() or not self.rattler_iterative:
+                return ~alive
 
     pairs = result("pairs", "(K, 2) sphere index pairs i < j of contacts between bodies.")
     gaps = result("gaps", "(K,) gaps of ``pairs`` (length; negative = overlap).")

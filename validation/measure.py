@@ -107,7 +107,7 @@ _INFO_KEYS = ("margin", "contact_tol", "diameter", "region", "engine", "n_sphere
 
 def measure(bed, margin=3.0, contact_tol=DEFAULT_CONTACT_TOL, diameter=None, region=None,
             rdf=False, rdf_r_max=None, rdf_max_reference=None, orientation=None,
-            body_frame_axis=None, n_qmc=2048, seed=0, rattler_min=4, block_height=2.5):
+            body_frame_axis=None, n_qmc=2048, seed=0, rattler_min=3, block_height=2.5):
     """Measure every metric of a bed.
 
     Parameters
@@ -169,7 +169,7 @@ def measure(bed, margin=3.0, contact_tol=DEFAULT_CONTACT_TOL, diameter=None, reg
             "rattler_min": rattler_min, "n_qmc": n_qmc, "seed": seed}
     arrays = {}
     if orientation is None:
-        orientation = bool(np.any(bed.spheres_per_body > 1)) or bed._bax is not None
+        orientation = bool(np.any(bed.spheres_per_body > 1)) or bed.has_body_axis
     if orientation:
         try:
             o = Orientation(body_frame_axis=body_frame_axis, block_height=block_height,

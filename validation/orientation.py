@@ -63,7 +63,7 @@ class Orientation(Analysis):
         ax = np.asarray(bed.body_axis(self.body_frame_axis))
         com = bed.body_com
         use = region.contains(com, bed) & np.all(np.isfinite(ax), axis=1)
-        if self.body_frame_axis is None and bed._bax is None:
+        if self.body_frame_axis is None and not bed.has_body_axis:
             use &= bed.spheres_per_body > 1
         u = ax[use]
         n = u.shape[0]
