@@ -182,6 +182,8 @@ class Packing:
             "contact_index": self._ci, "engine": np.array(self.engine),
             "meta": np.array(json.dumps(self.meta)),
             "template_names": np.array([t.name for t in self._templates]),
+            # the exact templates, mass properties included (no re-estimate on load)
+            "template_json": np.array(json.dumps([t.to_dict() for t in self._templates])),
         }
         d.update(templates_to_csr(self._templates))
         return d
@@ -198,7 +200,9 @@ class Packing:
                 raise ValueError(f"{os.fspath(path)} is not a packing file: missing keys {missing}")
             d = {k: f[k] for k in f.files}
         templates = []
-        if "template_points" in d:
+        if "template_json" in d:
+            templates = [Template.from_dict(t) for t in json.loads(str(d["template_json"]))]
+        elif "template_points" in d:
             names = d.get("template_names", np.array([f"template{i}" for i in range(len(d["template_point_count"]))]))
             off = d["template_point_offset"]
             for i in range(len(d["template_point_count"])):

@@ -1,0 +1,56 @@
+"""Packing: the .npz round trip and its errors."""
+import numpy as np
+import pytest
+
+import sdbd
+from sdbd import Packing
+
+
+@pytest.fixture(scope="module")
+def packing():
+    sc = sdbd.Scene.periodic_box([(sdbd.parse_shape("rod:3"), 1), (sdbd.parse_shape("agglomerate:12"), 1)], 60,
+                                 (8, 8), seed=5)
+    return sdbd.deposit(sc)
+
+
+def test_npz_round_trip_is_exact(packing, tmp_path):
+    path = tmp_path / "p.npz"
+    packing.save(path)
+    q = sdbd.load(path)
+    for key in ("sphere_centers", "sphere_radii", "sphere_body", "body_template", "body_com", "body_quat",
+                "box", "periodic", "walls", "contact_offset", "contact_sphere", "contact_kind", "contact_index"):
+        assert np.array_equal(getattr(q, key), getattr(packing, key)), key
+    assert [t.to_dict() for t in q.templates] == [t.to_dict() for t in packing.templates]
+    assert q.meta["counters"] == packing.meta["counters"]
+    with np.load(path) as f:  # the keys the format promises, with their shapes
+        n, m = packing.n_bodies, packing.n_spheres
+        assert f["sphere_centers"].shape == (m, 3) and f["body_quat"].shape == (n, 4)
+        assert f["box"].shape == (2,) and f["periodic"].dtype == bool
+
+
+def test_spheres_of_a_body_are_kept_together_across_the_boundary(packing):
+    off = packing.body_offsets
+    for b in range(packing.n_bodies):
+        pts = packing.sphere_centers[off[b]:off[b + 1]]
+        assert np.ptp(pts[:, 0]) < 4 and np.ptp(pts[:, 1]) < 4  # never split by a wrap (box is 8)
+        assert 0 <= packing.body_com[b, 0] < 8 and 0 <= packing.body_com[b, 1] < 8
+
+
+def test_arrays_are_read_only(packing):
+    with pytest.raises(ValueError):
+        packing.sphere_centers[0, 0] = 1.0
+
+
+def test_not_a_packing_file(tmp_path):
+    np.savez(tmp_path / "x.npz", a=np.zeros(3))
+    with pytest.raises(ValueError, match="missing keys"):
+        sdbd.load(tmp_path / "x.npz")
+
+
+def test_inconsistent_arrays_are_refused():
+    t = [sdbd.parse_shape("sphere")]
+    with pytest.raises(ValueError, match="disagree"):
+        Packing(np.zeros((2, 3)), np.ones(3), np.zeros(2), [0], np.zeros((1, 3)), [[1, 0, 0, 0]], (1, 1),
+                (True, True), t)
+    with pytest.raises(ValueError, match="body that does not exist"):
+        Packing(np.zeros((1, 3)), np.ones(1), [3], [0], np.zeros((1, 3)), [[1, 0, 0, 0]], (1, 1), (True, True), t)
