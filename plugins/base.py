@@ -131,13 +131,20 @@ class DEMSettings:
         rotational) divided by ``N m g d`` (``m``: mean body mass, ``d``: mean body size) is
         below ``settle_ke``.  ``"unbalanced"`` (YADE only): YADE's ``unbalancedForce()`` below
         ``settle_unbalanced``.  In both cases every body must have been inserted and the test
-        must pass at ``settle_checks`` consecutive checks.
+        must pass at ``settle_checks`` consecutive checks.  With ``"ke"`` the bed also counts as
+        settled when at most ``settle_moving_fraction`` of its spheres move faster than the
+        speed ``sqrt(2 g d settle_ke)`` that corresponds to the threshold: a few rattlers rolling
+        in a cage on a frictional floor without rolling resistance keep a constant kinetic
+        energy for ever (seen with LIGGGHTS), while the bed itself no longer changes.  Which of
+        the two conditions ended the run is recorded.
     settle_ke : float
         Default 1e-6 (a body of 1 mm moving at about 0.14 mm/s).
     settle_unbalanced : float
         Default 0.01.
     settle_checks : int
         Consecutive passing checks required.  Default 2.
+    settle_moving_fraction : float
+        See ``end_criterion``; default 0.02, 0 disables the second condition.
     check_interval : float
         Simulated time between two checks (and progress reports), s.  Default 0.01.
     max_time : float
@@ -192,6 +199,7 @@ class DEMSettings:
     settle_ke: float = 1e-6
     settle_unbalanced: float = 0.01
     settle_checks: int = 2
+    settle_moving_fraction: float = 0.02
     check_interval: float = 0.01
     max_time: float = 3.0
     overlap_bound: float = 0.05
@@ -224,6 +232,8 @@ class DEMSettings:
             raise ValueError(f"insertion must be one of {INSERTION_MODES}, got {self.insertion!r}")
         if self.end_criterion not in END_CRITERIA:
             raise ValueError(f"end_criterion must be one of {END_CRITERIA}, got {self.end_criterion!r}")
+        if not (0.0 <= self.settle_moving_fraction < 0.5):
+            raise ValueError(f"settle_moving_fraction must be in [0, 0.5), got {self.settle_moving_fraction!r}")
         if self.rain_rate is not None:
             positive("rain_rate")
         if self.insert_fraction >= 0.35:
@@ -280,6 +290,7 @@ class Progress:
     ke_ratio: float                # kinetic energy / (N m g d)
     bodies: int                    # bodies present so far
     unbalanced: float = float("nan")
+    moving_fraction: float = float("nan")   # spheres faster than the settle speed / all spheres
 
 
 @dataclass
@@ -294,7 +305,7 @@ class RunResult:
     settled: bool
     status: str                    # "settled", "not_settled", "blowup", "failed", "timeout"
     end_criterion: dict
-    ke_history: list               # [[step, time, ke (J), ke_ratio, bodies], ...]
+    ke_history: list               # [[step, time, ke (J), ke_ratio, bodies, moving_fraction], ...]
     log_path: str
     stderr_tail: str = ""
     message: str = ""

@@ -36,6 +36,8 @@ __all__ = [
     "InsertionPlan",
     "insertion_plan",
     "time_step",
+    "settle_speed",
+    "end_criterion",
     "random_quaternions",
     "quat_to_matrix",
     "matrix_to_quat",
@@ -233,6 +235,9 @@ def insertion_plan(scene, settings: DEMSettings, species: list[Species]) -> Inse
     rho = scene.material.density
     walls = _supported_walls(scene)
     rb = max(sp.bounding_radius for sp in species)
+    # free space kept between a new body and a wall: the largest sphere radius (more than the
+    # collider's verlet distance, see z_lo below)
+    gap = max(float(np.max(sp.radii())) for sp in species)
     lx, ly = scene.base
     lo = [0.0, 0.0]
     hi = [lx, ly]
@@ -243,9 +248,9 @@ def insertion_plan(scene, settings: DEMSettings, species: list[Species]) -> Inse
     for ax, coord, sign in walls:
         if ax < 2:
             if sign > 0:
-                lo[ax] = max(lo[ax], coord + rb)
+                lo[ax] = max(lo[ax], coord + rb + gap)
             else:
-                hi[ax] = min(hi[ax], coord - rb)
+                hi[ax] = min(hi[ax], coord - rb - gap)
     cyl = None
     if scene.container == "cylinder":
         cx, cy, R = scene.cylinder
@@ -270,7 +275,10 @@ def insertion_plan(scene, settings: DEMSettings, species: list[Species]) -> Inse
     bvols = np.array([4.0 / 3.0 * math.pi * sp.bounding_radius**3 for sp in species])
     total_vol = float((counts * vols).sum())
     bed = base_top + total_vol / (area * 0.40)
-    z_lo = base_top + 1.05 * rb + 0.05 * rb
+    # free space under the lowest body: bodies never start within the collider's verlet distance
+    # of the floor (YADE missed floor contacts of such bodies when the floor is a box bigger than
+    # the periodic cell)
+    z_lo = base_top + rb + gap
     if settings.insertion == "batch":
         height = float((counts * bvols).sum()) / (settings.insert_fraction * area)
         z_hi = z_lo + max(height, 0.0)
@@ -292,6 +300,25 @@ def insertion_plan(scene, settings: DEMSettings, species: list[Species]) -> Inse
     return InsertionPlan(settings.insertion, tuple(lo), tuple(hi), cyl, base_top, z_lo, z_hi, region, bed,
                          domain_top, rain_rate, rain_interval, fall, v_imp, energy, ke_ref, mean_mass, ref_size,
                          [list(w) for w in walls])
+
+
+def settle_speed(settings: DEMSettings, plan: InsertionPlan) -> float:
+    """Speed (m/s) that corresponds to the kinetic-energy threshold: ``sqrt(2 g d settle_ke)``."""
+    return math.sqrt(2.0 * GRAVITY * plan.ref_size * settings.settle_ke)
+
+
+def end_criterion(settings: DEMSettings, plan: InsertionPlan, dt: float, check_steps: int) -> dict:
+    """The end criterion as recorded with every run (both engines use the same definition)."""
+    common = {"consecutive_checks": settings.settle_checks, "check_interval_s": check_steps * dt,
+              "all_bodies_inserted": True}
+    if settings.end_criterion == "unbalanced":
+        return {"kind": "unbalanced", "threshold": settings.settle_unbalanced,
+                "definition": "YADE unbalancedForce() below threshold", **common}
+    return {"kind": "ke", "threshold_ratio": settings.settle_ke, "threshold_J": settings.settle_ke * plan.ke_ref,
+            "ke_ref_J": plan.ke_ref, "ke_ref": "N m g d (mean body mass, volume-equivalent diameter)",
+            "moving_fraction": settings.settle_moving_fraction, "settle_speed_m_s": settle_speed(settings, plan),
+            "definition": "(translational + rotational kinetic energy) / (N m g d) below threshold_ratio, or "
+                          "at most moving_fraction of the spheres faster than settle_speed", **common}
 
 
 def time_step(scene, settings: DEMSettings, species: list[Species], plan: InsertionPlan) -> dict:

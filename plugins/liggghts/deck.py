@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from ..base import DEMSettings, EngineError
-from ..dem import GRAVITY, insertion_plan, mass_properties, species_plan, time_step
+from ..dem import GRAVITY, end_criterion, insertion_plan, mass_properties, settle_speed, species_plan, time_step
 
 __all__ = ["build_deck", "write_deck", "DUMP_FILE", "DECK_FILE", "INFO_FILE", "next_prime"]
 
@@ -223,7 +223,12 @@ def build_deck(scene, settings: DEMSettings | None = None) -> tuple[str, dict]:
     add(f"fix check_dt all check/timestep/gran {check_steps} 0.2 0.2")
     add("variable natoms equal atoms")
     add(f"variable ketot equal {'+'.join(kin)}")
-    add(f"thermo_style custom step atoms v_ketot f_check_dt[1] f_check_dt[2]")
+    v_set = settle_speed(settings, plan)
+    add(f"variable speed atom sqrt(vx*vx+vy*vy+vz*vz)")
+    add(f"variable fast atom v_speed>{_g(v_set)}")
+    add("compute nfast all reduce sum v_fast")
+    add(f"variable moving equal c_nfast/{n_atoms_bodies}")
+    add(f"thermo_style custom step atoms v_ketot c_nfast f_check_dt[1] f_check_dt[2]")
     add(f"thermo {check_steps}")
     add("thermo_modify lost ignore norm no flush yes")
     add("run 1")
@@ -235,13 +240,16 @@ def build_deck(scene, settings: DEMSettings | None = None) -> tuple[str, dict]:
     add(f"variable check loop {max_checks}")
     add("label settle_loop")
     add(f"run {check_steps} pre no post no")
-    add(f'print "SDBD_CHECK ${{natoms}} ${{ketot}} ${{nok}}"')
+    add(f'print "SDBD_CHECK ${{natoms}} ${{ketot}} ${{nok}} ${{moving}}"')
     add(f'if "${{ketot}} > {_g(e_blow)}" then "print \'SDBD_BLOWUP kinetic energy ${{ketot}} J above '
         f'{e_blow:.4e} J\'" "jump SELF finish"')
     if settings.insertion == "batch":
         add(f'if "${{natoms}} < {n_atoms_total}" then "print \'SDBD_LOST ${{natoms}} of {n_atoms_total} atoms left\'" '
             f'"jump SELF finish"')
-    add(f'if "${{natoms}} == {n_atoms_total} && ${{ketot}} < {_g(ke_thr)}" then "variable nok equal ${{nok}}+1" '
+    cond = f"${{ketot}} < {_g(ke_thr)}"
+    if settings.settle_moving_fraction > 0:
+        cond = f"({cond} || ${{moving}} <= {_g(settings.settle_moving_fraction)})"
+    add(f'if "${{natoms}} == {n_atoms_total} && {cond}" then "variable nok equal ${{nok}}+1" '
         f'else "variable nok equal 0"')
     add(f'if "${{nok}} >= {settings.settle_checks}" then "jump SELF settled"')
     add("next check")
@@ -249,7 +257,7 @@ def build_deck(scene, settings: DEMSettings | None = None) -> tuple[str, dict]:
     add('print "SDBD_NOT_SETTLED"')
     add("jump SELF finish")
     add("label settled")
-    add('print "SDBD_SETTLED"')
+    add('print "SDBD_SETTLED kinetic energy ${ketot} J, moving fraction ${moving}"')
     add("label finish")
     if multi:
         cols = "id type id_multisphere x y z radius"
@@ -276,10 +284,7 @@ def build_deck(scene, settings: DEMSettings | None = None) -> tuple[str, dict]:
         "max_checks": max_checks,
         "insertion": plan.to_dict(),
         "rain": rain,
-        "end_criterion": {"kind": "ke", "threshold_ratio": settings.settle_ke, "threshold_J": ke_thr,
-                          "ke_ref_J": plan.ke_ref, "consecutive_checks": settings.settle_checks,
-                          "check_interval_s": check_steps * dt,
-                          "definition": "(translational + rotational kinetic energy) / (N m g d) below threshold"},
+        "end_criterion": end_criterion(settings, plan, dt, check_steps),
         "energy_blowup_J": e_blow,
         "mass_properties": {"mode": settings.liggghts_mass, "ntry": settings.liggghts_ntry, "species": ms_mass},
         "dump_columns": cols.split(),

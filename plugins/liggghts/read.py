@@ -58,12 +58,12 @@ def read_dump(path, columns: list[str]) -> dict[str, np.ndarray]:
     cols = head[2:]
     if cols != list(columns):
         raise DumpError(f"{path}: dump columns {cols} differ from the deck's {list(columns)}")
+    if any(ln.startswith("ITEM: TIMESTEP") for ln in lines[9:]):
+        raise DumpError(f"{path}: more than one frame (the reader expects the single final frame)")
     body = [ln for ln in lines[9:] if ln.strip()]
     if len(body) != n:
         raise DumpError(f"{path}: truncated dump: the header announces {n} atoms, the file holds {len(body)} "
                         "atom lines")
-    if len(lines) > 9 + n and any(ln.startswith("ITEM:") for ln in lines[9 + n:]):
-        raise DumpError(f"{path}: more than one frame (the reader expects the single final frame)")
     try:
         arr = np.array([[float(v) for v in ln.split()] for ln in body], dtype=float)
     except ValueError as exc:

@@ -15,8 +15,9 @@ from .deck import DECK_FILE, INFO_FILE
 __all__ = ["executable", "liggghts_version", "run_deck", "LOG_FILE"]
 
 LOG_FILE = "liggghts.log"
-_CHECK = re.compile(r"^SDBD_CHECK\s+(\d+)\s+(\S+)\s+(\d+)")
-_THERMO = re.compile(r"^\s*(\d+)\s+(\d+)\s+([-+0-9.eE]+|nan|-?inf)\s+([-+0-9.eE]+|nan)\s+([-+0-9.eE]+|nan)\s*$")
+_CHECK = re.compile(r"^SDBD_CHECK\s+(\d+)\s+(\S+)\s+(\d+)\s+(\S+)")
+_NUM = r"([-+0-9.eE]+|nan|-?inf)"
+_THERMO = re.compile(r"^\s*(\d+)\s+(\d+)\s+" + r"\s+".join([_NUM] * 4) + r"\s*$")
 
 
 def executable() -> str | None:
@@ -67,7 +68,7 @@ def run_deck(workdir, timeout=None, progress=None) -> RunResult:
         if m:
             state["step"] = int(m.group(1))
             try:
-                state["fractions"] = (float(m.group(4)), float(m.group(5)))
+                state["fractions"] = (float(m.group(5)), float(m.group(6)))
             except ValueError:
                 pass
             return
@@ -75,11 +76,12 @@ def run_deck(workdir, timeout=None, progress=None) -> RunResult:
         if m:
             natoms = int(m.group(1))
             ke = float(m.group(2))
+            moving = float(m.group(4))
             step = state["step"]
             bodies = int(round((natoms - n_fixed) / mean_spheres)) if mean_spheres else 0
-            history.append([step, step * dt, ke, ke / ke_ref, bodies])
+            history.append([step, step * dt, ke, ke / ke_ref, bodies, moving])
             if progress is not None:
-                progress(Progress(step, step * dt, ke, ke / ke_ref, bodies))
+                progress(Progress(step, step * dt, ke, ke / ke_ref, bodies, moving_fraction=moving))
             return
         for marker in ("SDBD_SETTLED", "SDBD_NOT_SETTLED", "SDBD_BLOWUP", "SDBD_LOST", "SDBD_INSERT_SHORT"):
             if line.startswith(marker):

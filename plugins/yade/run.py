@@ -15,7 +15,7 @@ from .script import PARAMS_FILE, RESULT_FILE, SCRIPT_FILE
 __all__ = ["executable", "yade_version", "run_script", "LOG_FILE"]
 
 LOG_FILE = "yade.log"
-_CHECK = re.compile(r"^SDBD_CHECK\s+(\d+)\s+(\S+)\s+(\S+)\s+(\S+)\s+(\d+)")
+_CHECK = re.compile(r"^SDBD_CHECK\s+(\d+)\s+(\S+)\s+(\S+)\s+(\S+)\s+(\d+)\s+(\S+)")
 
 
 def executable() -> str | None:
@@ -57,9 +57,10 @@ def run_script(workdir, timeout=None, progress=None) -> RunResult:
         m = _CHECK.match(line)
         if m:
             step, t, ke, ub, n = int(m.group(1)), float(m.group(2)), float(m.group(3)), float(m.group(4)), int(m.group(5))
-            history.append([step, t, ke, ke / ke_ref, n, ub])
+            moving = float(m.group(6))
+            history.append([step, t, ke, ke / ke_ref, n, moving, ub])
             if progress is not None:
-                progress(Progress(step, t, ke, ke / ke_ref, n, ub))
+                progress(Progress(step, t, ke, ke / ke_ref, n, ub, moving))
 
     cmd = [exe, "-n", "-j1", "-x", SCRIPT_FILE, PARAMS_FILE]
     out = run_program(cmd, wd, wd / LOG_FILE, timeout=timeout, on_line=on_line)
@@ -77,11 +78,11 @@ def run_script(workdir, timeout=None, progress=None) -> RunResult:
         engine="yade", returncode=out.returncode, wall_time=out.wall_time, steps=steps,
         simulated_time=float(res["time"]) if res else (history[-1][1] if history else 0.0),
         settled=status == "settled", status=status, end_criterion=dict(info["end_criterion"]),
-        ke_history=[h[:5] for h in history], log_path=str(wd / LOG_FILE),
+        ke_history=[h[:6] for h in history], log_path=str(wd / LOG_FILE),
         stderr_tail="\n".join(out.tail[-30:]), message=res["message"] if res else "",
         details={"mass_properties": res.get("mass_properties") if res else None,
                  "pwave_dt": res.get("pwave_dt") if res else None,
-                 "unbalanced_history": [[h[0], h[5]] for h in history],
+                 "unbalanced_history": [[h[0], h[6]] for h in history],
                  "script_wall_time": res.get("wall_time") if res else None},
         command=cmd, version=yade_version())
     result.save(wd)

@@ -13,7 +13,9 @@ damping unless ``settings.yade_damping`` asks for it.  Clumps by ``appendClumped
 overlapping members), after which mass and principal moments are overwritten with the template's
 exact values and YADE's own estimate is recorded.  Periodic scenes use a periodic cell with a very
 tall z period and a fixed box larger than the cell as floor (an infinite ``utils.wall`` in a
-periodic cell aborts the collider).
+periodic cell aborts the collider).  Bodies start at least one sphere radius away from every
+wall: YADE 2023.02a's periodic collider missed the floor contact of bodies whose bounds already
+overlapped such a box at the first step (they fell through; seen here).
 
 Output: ``result.json`` (status, steps, kinetic-energy history, mass-property differences) and
 ``spheres.txt`` (one line per sphere: body, member, species, x, y, z, r; metres, positions
@@ -28,8 +30,8 @@ from pathlib import Path
 import numpy as np
 
 from ..base import DEMSettings, EngineError
-from ..dem import (GRAVITY, insertion_plan, mass_properties, rain_sequence, random_placement, species_plan,
-                   time_step)
+from ..dem import (GRAVITY, end_criterion, insertion_plan, mass_properties, rain_sequence, random_placement,
+                   settle_speed, species_plan, time_step)
 
 __all__ = ["build_script", "write_script", "SCRIPT_FILE", "PARAMS_FILE", "RESULT_FILE", "SPHERES_FILE"]
 
@@ -232,8 +234,11 @@ for check in range(P["max_checks"]):
     except Exception:
         ub = float("nan")
     n_in = len(BODIES)
-    RESULT["history"].append([O.iter, O.time, ke, ke / P["ke_ref"], n_in, ub])
-    print("SDBD_CHECK %d %.9g %.9g %.9g %d" % (O.iter, O.time, ke, ub, n_in), flush=True)
+    v2 = P["settle_speed"] ** 2
+    n_fast = sum(1 for _, members, _ in BODIES for mid in members if O.bodies[mid].state.vel.squaredNorm() > v2)
+    moving = n_fast / float(P["n_spheres"])
+    RESULT["history"].append([O.iter, O.time, ke, ke / P["ke_ref"], n_in, ub, moving])
+    print("SDBD_CHECK %d %.9g %.9g %.9g %d %.9g" % (O.iter, O.time, ke, ub, n_in, moving), flush=True)
     if not (ke == ke) or ke > P["energy_blowup"]:
         status, message = "blowup", "kinetic energy %.4e J above the bound %.4e J" % (ke, P["energy_blowup"])
         break
@@ -245,12 +250,16 @@ for check in range(P["max_checks"]):
         break
     value = ke / P["ke_ref"] if crit == "ke" else ub
     thr = P["threshold"]
-    if n_in == N and value == value and value < thr:
+    ok = value == value and value < thr
+    if crit == "ke" and P["moving_fraction"] > 0 and moving <= P["moving_fraction"]:
+        ok = True
+    if n_in == N and ok:
         nok += 1
     else:
         nok = 0
     if nok >= P["settle_checks"]:
-        status, message = "settled", "%s %.4e below %.4e at %d consecutive checks" % (crit, value, thr, nok)
+        status, message = "settled", "%s %.4e (threshold %.4e), moving fraction %.4g, at %d consecutive checks" % (
+            crit, value, thr, moving, nok)
         break
 finish(status, message)
 '''
@@ -343,6 +352,8 @@ def build_script(scene, settings: DEMSettings | None = None) -> tuple[str, dict]
         "criterion": settings.end_criterion,
         "threshold": settings.settle_ke if settings.end_criterion == "ke" else settings.settle_unbalanced,
         "settle_checks": settings.settle_checks, "ke_ref": plan.ke_ref,
+        "settle_speed": settle_speed(settings, plan), "moving_fraction": settings.settle_moving_fraction,
+        "n_spheres": int(sum(sp.count * sp.n_spheres for sp in species)),
         "energy_blowup": settings.energy_blowup * plan.energy_bound,
         "z_lost": -2 * rb * L, "bounds": bounds,
     }
@@ -364,13 +375,7 @@ def build_script(scene, settings: DEMSettings | None = None) -> tuple[str, dict]
         "species": [{k: v for k, v in s.items() if k not in ("centers", "radii", "inertia")} for s in sp_out],
         "size_distribution": sp_info, "time_step": ts, "check_steps": check_steps, "max_checks": max_checks,
         "insertion": plan.to_dict(),
-        "end_criterion": ({"kind": "ke", "threshold_ratio": settings.settle_ke,
-                           "threshold_J": settings.settle_ke * plan.ke_ref, "ke_ref_J": plan.ke_ref,
-                           "definition": "(translational + rotational kinetic energy) / (N m g d) below threshold"}
-                          if settings.end_criterion == "ke" else
-                          {"kind": "unbalanced", "threshold": settings.settle_unbalanced,
-                           "definition": "YADE unbalancedForce() below threshold"})
-        | {"consecutive_checks": settings.settle_checks, "check_interval_s": check_steps * dt},
+        "end_criterion": end_criterion(settings, plan, dt, check_steps),
         "energy_blowup_J": params["energy_blowup"], "rolling": rolling, "walls": walls, "cell": cell,
         "model": "Hertz-Mindlin (Ip2_FrictMat_FrictMat_MindlinPhys, en = es = restitution)",
         "settings": settings.to_dict(),
