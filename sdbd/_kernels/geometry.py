@@ -187,10 +187,9 @@ def sphere_contact_distance(px, py, pz, qx, qy, qz, touch, vx, vy, vz):
     disc = b * b - cc
     if disc <= 0.0:
         return INF
-    if cc < 0.0:
-        # already closer than ``touch``: a current contact (handled by the caller) or an
-        # overlap (reported by the caller), never an event
-        return INF
+    if cc <= 0.0:
+        # already touching (to round-off) and approaching: the contact is now
+        return 0.0
     return cc / (-b + math.sqrt(disc))
 
 
@@ -202,7 +201,8 @@ def plane_contact_distance(px, py, pz, a, mx, my, mz, h, vx, vy, vz):
         return INF
     t = (h + a - (mx * px + my * py + mz * pz)) / mv
     if t < 0.0:
-        return INF
+        # already touching (to round-off) and approaching: the contact is now
+        return 0.0
     return t
 
 

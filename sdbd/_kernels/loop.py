@@ -228,7 +228,10 @@ def run(k0, k1, seed, iparams, fparams, tpl_pts, tpl_rad, tpl_off, tpl_cum, tpl_
                 if mv[0] != 0.0:
                     lim, lim_ev = rotation_limit(kind, g1, g2, mv, c, P, ck_sphere, ck_group, nk, g_other, g_sx,
                                                  g_sy, fpos, walls, theta_eps)
-                    status, step, ntie = rotation_contacts(mv, lim, P, A, m, g1, g2, ck_sphere, ck_other, ck_sx,
+                    # contacts are searched a little past the limit event: a contact reached at the
+                    # same moment (to round-off) as a release must join the contact set with it
+                    status, step, ntie = rotation_contacts(mv, lim + tie_eps / mv[7], P, A, m, g1, g2, ck_sphere,
+                                                           ck_other, ck_sx,
                                                            ck_sy, ck_group, nk, gi, gf, head, nxt, fpos, frad,
                                                            walls, cand_idx, cand_sx, cand_sy, tie_i, tie_j, tie_sx,
                                                            tie_sy, tie_t, theta_eps, tie_eps / mv[7], counters)
@@ -238,7 +241,11 @@ def run(k0, k1, seed, iparams, fparams, tpl_pts, tpl_rad, tpl_off, tpl_cum, tpl_
                     if step <= lim:
                         ev = EV_CONTACT
                     else:
-                        step, ev, ntie = lim, lim_ev, 0
+                        # the ties (contacts within round-off after the limit) are kept: they are
+                        # added below if their gap at the limit is within the touch tolerance
+                        if not math.isfinite(step):
+                            ntie = 0
+                        step, ev = lim, lim_ev
                         if not math.isfinite(step):
                             step = TWO_PI
                 else:
@@ -282,7 +289,7 @@ def run(k0, k1, seed, iparams, fparams, tpl_pts, tpl_rad, tpl_off, tpl_cum, tpl_
                                       P[i, 0], P[i, 1], P[i, 2])
                     if gap < -overlap_bound * A[i]:
                         counters[C_OVERLAP] += 1
-                    if gap <= touch * A[i] or tie_t[qq] == step:
+                    if gap <= touch * A[i] or (ev == EV_CONTACT and tie_t[qq] == step):
                         nk += 1
             if guard:
                 counters[C_GUARD] += 1
