@@ -305,15 +305,17 @@ def run(k0, k1, seed, iparams, fparams, tpl_pts, tpl_rad, tpl_off, tpl_cum, tpl_
             counters[C_MAX_EVENTS] = events
         # classify the frozen state
         ng = _group(ck_other, ck_sx, ck_sy, ck_group, nk, g_other, g_sx, g_sy)
+        # the states the spec asks to count: resting on walls alone, and resting on fewer than
+        # three sphere pivots with no wall (hanging below one pivot, hanging on or lying along two)
         n_sphere_pivots = 0
         for g in range(ng):
             if g_other[g] >= 0:
                 n_sphere_pivots += 1
         if n_sphere_pivots == 0:
             counters[C_FLOOR_ONLY] += 1
-        elif ng == 1:
+        elif ng == n_sphere_pivots and ng == 1:
             counters[C_HANG_ONE] += 1
-        elif ng == 2:
+        elif ng == n_sphere_pivots and ng == 2:
             counters[C_HANG_TWO] += 1
         # room for it?
         n0 = nfix[0]
