@@ -1,0 +1,159 @@
+"""The validation report harness: caching, failure recording, regression comparison.
+
+A tiny SDBD-only suite (two beds of a few hundred bodies) run in-process (``--scheduler none``);
+one test goes through a one-worker Dask ``LocalCluster`` with a task that fails.
+"""
+from __future__ import annotations
+
+import copy
+import json
+
+import pytest
+
+from validation.report import compare_summaries, get_suite, main, software_versions
+from validation.report.runner import run_suite
+from validation.report.tasks import run_task, task_key
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    out = tmp_path_factory.mktemp("tiny")
+    rc = main(["--suite", "tiny", "--out", str(out), "--scheduler", "none", "--no-report"])
+    assert rc == 0
+    return out
+
+
+def _summary(out):
+    return json.loads((out / "summary.json").read_text())
+
+
+def test_tiny_suite_runs_and_measures(tiny):
+    s = _summary(tiny)
+    assert s["status_counts"] == {"ok": 2}
+    sph = s["tasks"]["sdbd/sphere-mono/n600-L6"]
+    phi = sph["metrics"]["phi_bulk"]
+    assert 0.55 < phi["value"] < 0.61 and phi["err"] > 0
+    assert abs(sph["metrics"]["z_sphere"]["value"] - 6.0) < 0.05
+    rod = s["tasks"]["sdbd/rod-3/n300-L7"]
+    assert "S_vertical" in rod["metrics"]
+    for key in ("versions", "machine", "seeds", "command", "tolerances"):
+        assert key in s
+    assert s["command"].startswith("python -m validation report --suite tiny")
+    assert (tiny / ".gitignore").read_text().strip() == "cache/"
+
+
+def test_second_run_hits_the_cache(tiny):
+    first = _summary(tiny)
+    rc = main(["--suite", "tiny", "--out", str(tiny), "--scheduler", "none", "--no-report"])
+    assert rc == 0
+    second = _summary(tiny)
+    assert second["timing"]["n_cached"] == 2 and second["timing"]["n_run"] == 0
+    assert all(t["cached"] for t in second["tasks"].values())
+    for tid, t in first["tasks"].items():
+        assert second["tasks"][tid]["metrics"] == t["metrics"]
+        assert second["tasks"][tid]["key"] == t["key"]
+
+
+def test_cache_key_depends_on_spec_and_versions():
+    spec = get_suite("tiny")[0]
+    v = software_versions()
+    k = task_key(spec, v)
+    s2 = copy.deepcopy(spec)
+    s2["scene"]["seed"] += 1
+    assert task_key(s2, v) != k
+    v2 = dict(v, sdbd_src="something-else")
+    assert task_key(spec, v2) != k
+    # a DEM version does not invalidate SDBD results
+    v3 = dict(v, liggghts="9.9.9")
+    assert task_key(spec, v3) == k
+
+
+def _failing_task():
+    spec = copy.deepcopy(get_suite("tiny")[0])
+    spec["id"] = "sdbd/broken/n10"
+    spec["scene"]["components"] = [{"shape": "no-such-shape"}]
+    return spec
+
+
+def test_failure_is_recorded_not_dropped(tmp_path):
+    tasks = [_failing_task(), get_suite("tiny")[1]]
+    v = software_versions()
+    results, stats = run_suite(tasks, tmp_path, v, scheduler="none", progress=False)
+    assert [r["id"] for r in results] == [t["id"] for t in tasks]
+    bad = results[0]
+    assert bad["status"] == "failed"
+    assert "no-such-shape" in bad["error"]
+    assert results[1]["status"] == "ok"
+    # the failure is cached as a finished (deterministic) outcome ...
+    results2, stats2 = run_suite(tasks, tmp_path, v, scheduler="none", progress=False)
+    assert stats2["n_cached"] == 2 and results2[0]["status"] == "failed"
+    # ... and rerun on request
+    results3, stats3 = run_suite(tasks, tmp_path, v, scheduler="none", progress=False, retry_failed=True)
+    assert stats3["n_run"] == 1 and stats3["n_cached"] == 1
+
+
+def test_failure_recorded_through_dask(tmp_path):
+    pytest.importorskip("distributed")
+    v = software_versions()
+    results, stats = run_suite([_failing_task()], tmp_path, v, scheduler="local", n_workers=1, progress=False)
+    assert results[0]["status"] == "failed" and "no-such-shape" in results[0]["error"]
+    assert (tmp_path / "cache" / f"{results[0]['key']}.json").exists()
+
+
+def test_run_task_records_unexpected_exceptions(tmp_path):
+    spec = copy.deepcopy(get_suite("tiny")[0])
+    spec["scene"]["container"] = "hexagonal"
+    r = run_task(spec, software_versions(), str(tmp_path))
+    assert r["status"] == "failed" and "hexagonal" in r["error"]
+    assert json.loads((tmp_path / f"{r['key']}.json").read_text())["status"] == "failed"
+
+
+def test_regression_comparison_names_the_metric(tiny, capsys):
+    ref = _summary(tiny)
+    ok, fails, rows = compare_summaries(ref, ref)
+    assert ok and not fails and rows
+    moved = copy.deepcopy(ref)
+    moved["tasks"]["sdbd/rod-3/n300-L7"]["metrics"]["phi_bulk"]["value"] += 0.01
+    ok, fails, _ = compare_summaries(ref, moved)
+    assert not ok and len(fails) == 1
+    assert "sdbd/rod-3/n300-L7" in fails[0] and "phi_bulk" in fails[0]
+    # statistical mode: 0.01 is several standard errors of a 300-rod bed? the message still names it
+    ok_stat, fails_stat, _ = compare_summaries(ref, moved, sdbd_statistical=True)
+    err = ref["tasks"]["sdbd/rod-3/n300-L7"]["metrics"]["phi_bulk"]["err"]
+    assert ok_stat == (0.01 <= 3 * (2 * err**2) ** 0.5 + 5e-4)
+    # status change and missing task
+    gone = copy.deepcopy(ref)
+    gone["tasks"]["sdbd/sphere-mono/n600-L6"]["status"] = "failed"
+    del gone["tasks"]["sdbd/rod-3/n300-L7"]
+    ok, fails, _ = compare_summaries(ref, gone)
+    assert not ok and any("status moved" in f for f in fails) and any("missing" in f for f in fails)
+
+
+def test_cli_compare_exit_code(tiny, tmp_path, capsys):
+    ref = _summary(tiny)
+    perturbed = copy.deepcopy(ref)
+    perturbed["tasks"]["sdbd/sphere-mono/n600-L6"]["metrics"]["z_sphere"]["value"] -= 0.5
+    p = tmp_path / "ref.json"
+    p.write_text(json.dumps(perturbed))
+    rc = main(["--suite", "tiny", "--out", str(tiny), "--scheduler", "none", "--no-report", "--compare", str(p)])
+    assert rc == 1
+    err = capsys.readouterr().err
+    assert "MOVED" in err and "z_sphere" in err and "sdbd/sphere-mono/n600-L6" in err
+    good = tmp_path / "good.json"
+    good.write_text(json.dumps(ref))
+    assert main(["--suite", "tiny", "--out", str(tiny), "--scheduler", "none", "--no-report",
+                 "--compare", str(good)]) == 0
+
+
+def test_report_is_written(tiny):
+    rc = main(["--suite", "tiny", "--out", str(tiny), "--scheduler", "none"])
+    assert rc == 0
+    md = (tiny / "report.md").read_text()
+    assert "python -m validation report --suite tiny" in md
+    for fig in ("scene_sphere-mono.png", "errtime_rod-3.png"):
+        assert (tiny / fig).exists() and fig in md
+
+
+def test_python_m_validation_report_dispatch(tiny):
+    from validation.cli import main as vmain
+    assert vmain(["report", "--suite", "tiny", "--out", str(tiny), "--list"]) == 0

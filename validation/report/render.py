@@ -1,0 +1,569 @@
+"""Plots (matplotlib, PNG) and the Markdown report of a suite run."""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["write_report"]
+
+ENGINE_COLORS = {"sdbd": "#1f77b4", "sdbd-matched": "#7fb7e6", "liggghts": "#d62728", "yade": "#2ca02c"}
+ENGINE_LABEL = {"sdbd": "SDBD", "liggghts": "LIGGGHTS", "yade": "YADE"}
+
+
+def _plt():
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def _v(r, m):
+    x = (r.get("metrics") or {}).get(m) or {}
+    return x.get("value")
+
+
+def _e(r, m):
+    x = (r.get("metrics") or {}).get(m) or {}
+    e = x.get("err")
+    return 0.0 if e is None else e
+
+
+def _fmt(v, e=None, nd=4):
+    """``v ± e`` with the error to two significant digits (``nd`` decimals without an error)."""
+    if v is None:
+        return "–"
+    if e and math.isfinite(e) and e > 0:
+        dec = min(8, max(0, 1 - int(math.floor(math.log10(e)))))
+        return f"{v:.{dec}f} ± {e:.{dec}f}"
+    return f"{v:.{nd}f}" if abs(v) < 100 else f"{v:.4g}"
+
+
+def _t(x):
+    if x is None:
+        return "–"
+    return f"{x:.2f} s" if x < 10 else f"{x:.0f} s"
+
+
+def _ok(r):
+    return r.get("status") == "ok"
+
+
+def _series_label(r):
+    e = r["task"]["engine"]
+    if e == "sdbd" and r["task"].get("params", {}).get("matched"):
+        return "sdbd-matched"
+    return e
+
+
+# ------------------------------------------------------------------------------- figures
+def _scene_figure(out, name, rs):
+    """φ_bulk bars, g(r) overlay, φ(z) profiles of one scene."""
+    plt = _plt()
+    fig, ax = plt.subplots(1, 3, figsize=(15, 4.2))
+    labels, vals, errs, cols = [], [], [], []
+    for r in rs:
+        if not _ok(r) or _v(r, "phi_bulk") is None:
+            continue
+        s = _series_label(r)
+        n = r["task"]["scene"]["count"]
+        labels.append(f"{ENGINE_LABEL.get(r['task']['engine'], s)}\nN={n}" + ("\n(DEM base)" if s == "sdbd-matched"
+                                                                               else ""))
+        vals.append(_v(r, "phi_bulk"))
+        errs.append(_e(r, "phi_bulk"))
+        cols.append(ENGINE_COLORS.get(s, "grey"))
+    if vals:
+        x = np.arange(len(vals))
+        ax[0].bar(x, vals, yerr=errs, color=cols, capsize=4)
+        ax[0].set_xticks(x, labels, fontsize=8)
+        lo = min(v - e for v, e in zip(vals, errs))
+        hi = max(v + e for v, e in zip(vals, errs))
+        pad = max(0.01, 0.15 * (hi - lo))
+        ax[0].set_ylim(lo - pad, hi + pad)
+    ax[0].set_ylabel("φ_bulk (± 1 s.e.)")
+    ax[0].set_title(f"{name}: bulk packing fraction")
+    for r in rs:
+        a = r.get("arrays") or {}
+        s = _series_label(r)
+        if a.get("rdf_r"):
+            ax[1].plot(a["rdf_r"], a["rdf_g"], color=ENGINE_COLORS.get(s), lw=1.0,
+                       label=f"{ENGINE_LABEL.get(r['task']['engine'])} N={r['task']['scene']['count']}"
+                             + (" (DEM base)" if s == "sdbd-matched" else ""))
+        if a.get("phi_z"):
+            ax[2].plot(a["phi_z_z"], a["phi_z"], color=ENGINE_COLORS.get(s), lw=0.8,
+                       label=f"{ENGINE_LABEL.get(r['task']['engine'])} N={r['task']['scene']['count']}")
+    ax[1].set_xlabel("r / d")
+    ax[1].set_ylabel("g(r) of sphere centres")
+    ax[1].set_title("g(r)")
+    ax[1].set_ylim(0, None)
+    ax[2].set_xlabel("z / d")
+    ax[2].set_ylabel("φ(z) (bins of 0.1 d, bulk lateral region)")
+    ax[2].set_title("φ(z)")
+    for a_ in ax[1:]:
+        if a_.get_legend_handles_labels()[0]:
+            a_.legend(fontsize=7)
+    fig.tight_layout()
+    fn = f"scene_{name}.png"
+    fig.savefig(out / fn, dpi=90)
+    plt.close(fig)
+    return fn
+
+
+def _errtime_figure(out, name, rs, stiff):
+    """Error of φ_bulk against wall time: SDBD (bed sizes), DEM (statistical; stiffness)."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(6.5, 4.5))
+    any_point = False
+    for eng in ("sdbd", "liggghts", "yade"):
+        pts = [(r["wall_time"], _e(r, "phi_bulk"), r["task"]["scene"]["count"]) for r in rs
+               if _ok(r) and r["task"]["engine"] == eng and r["wall_time"] and _e(r, "phi_bulk") > 0]
+        if not pts:
+            continue
+        any_point = True
+        pts.sort()
+        x, y, n = zip(*pts)
+        ax.loglog(x, y, "o-" if eng == "sdbd" else "s", color=ENGINE_COLORS[eng],
+                  label=f"{ENGINE_LABEL[eng]}: statistical s.e. (bed size)")
+        for xi, yi, ni in pts:
+            ax.annotate(f"{ni}", (xi, yi), fontsize=6, xytext=(3, 3), textcoords="offset points")
+    for (eng, _), srs in stiff.items():
+        ok = [r for r in srs if _ok(r) and _v(r, "phi_bulk") is not None]
+        if len(ok) < 2:
+            continue
+        ref = max(ok, key=lambda r: r["task"]["params"]["E"])
+        for r in ok:
+            if r is ref:
+                continue
+            dev = abs(_v(r, "phi_bulk") - _v(ref, "phi_bulk"))
+            ax.loglog([r["wall_time"]], [max(dev, 1e-5)], "^", color=ENGINE_COLORS[eng], mfc="none")
+            ax.annotate(f"E={r['task']['params']['E']:.0e}", (r["wall_time"], max(dev, 1e-5)), fontsize=6,
+                        xytext=(3, -8), textcoords="offset points")
+        any_point = True
+        ax.loglog([], [], "^", color=ENGINE_COLORS[eng], mfc="none",
+                  label=f"{ENGINE_LABEL[eng]}: |φ(E) − φ(E={ref['task']['params']['E']:.0e})| (stiffness)")
+    if not any_point:
+        plt.close(fig)
+        return None
+    ax.set_xlabel("wall time of the run (s, one core)")
+    ax.set_ylabel("error of φ_bulk")
+    ax.set_title(f"{name}: error of φ_bulk against run time")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fn = f"errtime_{name}.png"
+    fig.savefig(out / fn, dpi=90)
+    plt.close(fig)
+    return fn
+
+
+def _sweep_figure(out, sweeps, refs):
+    plt = _plt()
+    keys = sorted(sweeps)
+    if not keys:
+        return None
+    fig, axes = plt.subplots(1, len(keys), figsize=(6.5 * len(keys), 4.5), squeeze=False)
+    for ax, key in zip(axes[0], keys):
+        eng, scene = key
+        rs = sorted(sweeps[key], key=lambda r: (r["task"]["params"]["insertion"], r["task"]["params"]["friction"],
+                                               r["task"]["params"]["rolling_friction"]))
+        lab = [f"μ={r['task']['params']['friction']:g}\nμr={r['task']['params']['rolling_friction']:g}\n"
+               f"{r['task']['params']['insertion']}" for r in rs]
+        x = np.arange(len(rs))
+        y = [_v(r, "phi_bulk") if _ok(r) else np.nan for r in rs]
+        e = [_e(r, "phi_bulk") if _ok(r) else 0 for r in rs]
+        ax.errorbar(x, [np.nan if v is None else v for v in y], yerr=e, fmt="o", color=ENGINE_COLORS[eng],
+                    capsize=4, label=f"{ENGINE_LABEL[eng]} φ_bulk")
+        for xi, r in zip(x, rs):
+            if not _ok(r):
+                ax.annotate(r["status"], (xi, ax.get_ylim()[0]), fontsize=7, color="red")
+        ref = refs.get(scene)
+        if ref is not None:
+            v, s = _v(ref, "phi_bulk"), _e(ref, "phi_bulk")
+            ax.axhspan(v - s, v + s, color=ENGINE_COLORS["sdbd"], alpha=0.25)
+            ax.axhline(v, color=ENGINE_COLORS["sdbd"], label=f"SDBD, same base and N: {v:.4f} ± {s:.4f}")
+        ax.set_xticks(x, lab, fontsize=7)
+        ax.set_ylabel("φ_bulk")
+        ax.set_title(f"{ENGINE_LABEL[eng]}, {scene}: DEM toward the SDBD limit")
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    fn = "sweep.png"
+    fig.savefig(out / fn, dpi=90)
+    plt.close(fig)
+    return fn
+
+
+def _stiffness_figure(out, stiff):
+    plt = _plt()
+    if not stiff:
+        return None
+    fig, ax = plt.subplots(1, 3, figsize=(15, 4.2))
+    for (eng, scene), rs in sorted(stiff.items()):
+        ok = sorted([r for r in rs if _ok(r)], key=lambda r: r["task"]["params"]["E"])
+        if not ok:
+            continue
+        E = [r["task"]["params"]["E"] for r in ok]
+        mk = "o-" if scene.startswith("sphere") else "s--"
+        lab = f"{ENGINE_LABEL[eng]} {scene}"
+        ax[0].loglog(E, [r["wall_time"] for r in ok], mk, color=ENGINE_COLORS[eng], label=lab)
+        ax[1].loglog(E, [r["run"].get("overlap_max") or np.nan for r in ok], mk, color=ENGINE_COLORS[eng],
+                     label=lab)
+        ax[2].errorbar(E, [_v(r, "phi_bulk") for r in ok], yerr=[_e(r, "phi_bulk") for r in ok], fmt=mk,
+                       color=ENGINE_COLORS[eng], label=lab, capsize=3)
+    ax[2].set_xscale("log")
+    ax[0].set_ylabel("wall time (s)")
+    ax[1].set_ylabel("largest overlap / smaller radius")
+    ax[2].set_ylabel("φ_bulk")
+    for a in ax:
+        a.set_xlabel("Young's modulus E (Pa)")
+        a.grid(True, which="both", alpha=0.3)
+        if a.get_legend_handles_labels()[0]:
+            a.legend(fontsize=7)
+    ax[0].set_title("cost against stiffness (time step ∝ E^-1/2)")
+    ax[1].set_title("overlap against stiffness")
+    ax[2].set_title("φ_bulk against stiffness")
+    fig.tight_layout()
+    fn = "stiffness.png"
+    fig.savefig(out / fn, dpi=90)
+    plt.close(fig)
+    return fn
+
+
+# ---------------------------------------------------------------------------------- text
+def _diff(a, b, m):
+    va, vb = _v(a, m), _v(b, m)
+    if va is None or vb is None:
+        return None
+    se = math.hypot(_e(a, m), _e(b, m))
+    d = vb - va
+    return d, se, (d / se if se > 0 else math.inf if d else 0.0)
+
+
+def _fmt_diff(x, nd=4):
+    if x is None:
+        return "–"
+    d, se, z = x
+    zs = f"{z:+.1f}σ" if math.isfinite(z) else "exact"
+    return f"{d:+.{nd}f} ± {se:.{nd}f} ({zs})"
+
+
+def write_report(out, results, summary, comparison=None):
+    out = Path(out)
+    L = []
+    add = L.append
+    by_scene = {}
+    for r in results:
+        by_scene.setdefault(r["task"].get("scene_name"), []).append(r)
+    main = {}          # scene -> main SDBD result (group scene, not matched)
+    matched = {}       # scene -> SDBD result on the DEM base
+    dem = {}           # (scene, engine) -> DEM scene result
+    stiff = {}         # (engine, scene) -> stiffness results
+    sweeps = {}
+    for r in results:
+        t = r["task"]
+        g = t.get("group")
+        sc = t.get("scene_name")
+        if t["engine"] == "sdbd" and g == "scene":
+            (matched if t.get("params", {}).get("matched") else main)[sc] = r
+        elif g == "scene":
+            dem[(sc, t["engine"])] = r
+        elif g == "stiffness":
+            stiff.setdefault((t["engine"], sc), []).append(r)
+        elif g == "sweep":
+            sweeps.setdefault((t["engine"], sc), []).append(r)
+    # the E = 1e7 scene runs are the baseline stiffness point
+    for (sc, eng), r in dem.items():
+        if (eng, sc) in stiff:
+            stiff[(eng, sc)].append(r)
+
+    tim = summary["timing"]
+    add(f"# SDBD validation report — suite `{summary['suite']}`\n")
+    add(f"Generated {summary['generated']} on `{summary['machine'].get('hostname')}` "
+        f"({summary['machine'].get('cpus')} cores). Regenerate with:\n")
+    add(f"```\n{summary['command']}\n```\n")
+    add(f"{tim['n_tasks']} tasks: {tim['n_run']} run now, {tim['n_cached']} reused from the cache "
+        f"(`{summary['command'].split('--out ')[-1].split()[0]}/cache/`, keyed by task and software version); "
+        f"scheduler {tim['scheduler']}; run phase {tim.get('run_seconds', 0):.0f} s. "
+        f"Statuses: " + ", ".join(f"{k} {v}" for k, v in sorted(summary["status_counts"].items())) + ".\n")
+    bad = [r for r in results if r["status"] not in ("ok", "refused") or
+           (r["task"].get("expect") == "refused" and r["status"] != "refused")]
+    if bad:
+        add(f"**{len(bad)} run(s) did not finish as expected** — listed in section 6, with their error text.\n")
+    if comparison is not None:
+        add(f"Regression check against `{comparison['reference']}`: "
+            f"**{'PASS' if comparison['ok'] else 'FAIL'}** ({comparison['n_compared']} metrics compared).\n")
+        for f in comparison["failures"]:
+            add(f"- MOVED {f}")
+        add("")
+
+    # ------------------------------------------------------------------ 1. per scene
+    add("## 1. Per scene: φ_bulk, Z, g(r), φ(z)\n")
+    add("Bulk region: 3 diameters from the floor, the walls and the free surface. Errors are one standard "
+        "error (z-block jackknife/batch means of `validation`; QMC error added for overlapping spheres). "
+        "Z per sphere counts contacts between spheres of different bodies (gap < 10⁻⁴ d), Z per body counts "
+        "bodies touching; S_vert = ⟨P₂(cos θ)⟩ of the body axis with the vertical (−½ all horizontal, "
+        "0 isotropic). SDBD rows with 'DEM base' are SDBD beds on the same base and count as the DEM runs "
+        "(same finite-size effects).\n")
+    add("| scene | engine | N | φ_bulk | Z/sphere | Z/body | S_vert | run time | status |")
+    add("|---|---|---|---|---|---|---|---|---|")
+    for sc in by_scene:
+        if sc in ("extreme",):
+            continue
+        rows = [main.get(sc), matched.get(sc)] + [dem.get((sc, e)) for e in ("liggghts", "yade")]
+        for r in rows:
+            if r is None:
+                continue
+            eng = ENGINE_LABEL[r["task"]["engine"]] + (" (DEM base)" if r["task"].get("params", {}).get("matched")
+                                                        else "")
+            add(f"| {sc} | {eng} | {r['task']['scene']['count']} | {_fmt(_v(r, 'phi_bulk'), _e(r, 'phi_bulk'))} | "
+                f"{_fmt(_v(r, 'z_sphere'), _e(r, 'z_sphere'), 3)} | {_fmt(_v(r, 'z_body'), _e(r, 'z_body'), 3)} | "
+                f"{_fmt(_v(r, 'S_vertical'), _e(r, 'S_vertical'), 3)} | {_t(r.get('wall_time'))} | {r['status']} |")
+    add("")
+    for sc, rs in by_scene.items():
+        if sc == "extreme":
+            continue
+        shown = [r for r in (main.get(sc), matched.get(sc), dem.get((sc, "liggghts")), dem.get((sc, "yade")))
+                 if r is not None]
+        if not shown:
+            continue
+        fn = _scene_figure(out, sc, shown)
+        add(f"### {sc}\n")
+        add(f"![{sc}]({fn})\n")
+        ref = matched.get(sc)
+        lines = []
+        for eng in ("liggghts", "yade"):
+            r = dem.get((sc, eng))
+            if r is None or ref is None:
+                continue
+            if not _ok(r):
+                lines.append(f"- {ENGINE_LABEL[eng]}: run {r['status']} — no comparison ({r.get('error', '')[:200]})")
+                continue
+            lines.append(f"- {ENGINE_LABEL[eng]} − SDBD (same base and N): Δφ_bulk = {_fmt_diff(_diff(ref, r, 'phi_bulk'))}, "
+                         f"ΔZ/sphere = {_fmt_diff(_diff(ref, r, 'z_sphere'), 3)}, "
+                         f"ΔZ/body = {_fmt_diff(_diff(ref, r, 'z_body'), 3)}"
+                         + (f", ΔS_vert = {_fmt_diff(_diff(ref, r, 'S_vertical'), 3)}"
+                            if _v(r, "S_vertical") is not None else ""))
+        if lines:
+            add("Differences DEM − SDBD (± combined standard error, significance in σ):\n")
+            L.extend(lines)
+            add("")
+    add(_limit_section(main, matched, dem))
+
+    # ------------------------------------------------------------------ 2. error vs time
+    add("## 2. Error of φ_bulk against run time\n")
+    add("SDBD: statistical standard error of φ_bulk for beds of increasing size on the same base (labels: "
+        "number of bodies) against the wall time of the deposition (one core, numba JIT excluded). DEM: "
+        "statistical standard error of each run, and the stiffness error |φ(E) − φ(E_max)| of the runs of the "
+        "stiffness series (triangles) against their wall time. The seed repeats at N = 10⁴ test the quoted "
+        "errors: the spread of φ over seeds should match the quoted standard error.\n")
+    for sc, rs in by_scene.items():
+        if sc == "extreme":
+            continue
+        cand = [r for r in rs if r["task"].get("group") in ("scene", "size")
+                and not r["task"].get("params", {}).get("matched")]
+        st = {k: v for k, v in stiff.items() if k[1] == sc}
+        fn = _errtime_figure(out, sc, cand, st)
+        if fn:
+            add(f"### {sc}\n\n![error vs time, {sc}]({fn})\n")
+            seeds = [r for r in rs if r["task"]["engine"] == "sdbd" and _ok(r) and r["task"]["scene"]["count"] == 10_000
+                     and not r["task"].get("params", {}).get("matched")]
+            if len(seeds) >= 3:
+                phis = np.array([_v(r, "phi_bulk") for r in seeds])
+                errs = np.array([_e(r, "phi_bulk") for r in seeds])
+                add(f"Seed repeats at N = 10⁴ ({len(seeds)} seeds): φ_bulk = "
+                    + ", ".join(f"{p:.4f}" for p in phis)
+                    + f"; standard deviation over seeds {phis.std(ddof=1):.4f} against a mean quoted standard "
+                      f"error {errs.mean():.4f}.\n")
+    # ------------------------------------------------------------------ 3. sweep
+    add("## 3. DEM toward the SDBD limit\n")
+    add("SDBD is the limit of no sliding (infinite friction), no rolling, no inertia and frozen-once-stable "
+        "bodies. The sweep raises friction and rolling resistance and replaces the batch pour (all bodies "
+        "placed at once, then falling) by rain (one body at a time, at a low rate), and compares φ_bulk with the "
+        "SDBD bed on the same base and count (band: ± 1 s.e.).\n")
+    fn = _sweep_figure(out, sweeps, matched)
+    if fn:
+        add(f"![sweep]({fn})\n")
+        add("| engine | scene | μ | μ_roll | insertion | φ_bulk | φ − φ_SDBD | Z/sphere | run time | status |")
+        add("|---|---|---|---|---|---|---|---|---|---|")
+        for (eng, sc), rs in sorted(sweeps.items()):
+            ref = matched.get(sc)
+            for r in sorted(rs, key=lambda r: (r["task"]["params"]["insertion"], r["task"]["params"]["friction"],
+                                               r["task"]["params"]["rolling_friction"])):
+                p = r["task"]["params"]
+                d = _diff(ref, r, "phi_bulk") if (ref is not None and _ok(r)) else None
+                add(f"| {ENGINE_LABEL[eng]} | {sc} | {p['friction']:g} | {p['rolling_friction']:g} | {p['insertion']} | "
+                    f"{_fmt(_v(r, 'phi_bulk'), _e(r, 'phi_bulk'))} | {_fmt_diff(d)} | "
+                    f"{_fmt(_v(r, 'z_sphere'), _e(r, 'z_sphere'), 3)} | {_t(r.get('wall_time'))} | {r['status']} |")
+        add("")
+        base = {sc: dem.get((sc, eng)) for (eng, sc) in sweeps}
+        for (eng, sc), rs in sorted(sweeps.items()):
+            ok = [r for r in rs if _ok(r)]
+            ref = matched.get(sc)
+            b = dem.get((sc, eng))
+            if ok and ref is not None:
+                best = min(ok, key=lambda r: abs(_v(r, "phi_bulk") - _v(ref, "phi_bulk")))
+                p = best["task"]["params"]
+                add(f"- {ENGINE_LABEL[eng]} {sc}: closest to SDBD is μ = {p['friction']:g}, μ_roll = "
+                    f"{p['rolling_friction']:g}, {p['insertion']}: Δφ = {_fmt_diff(_diff(ref, best, 'phi_bulk'))}"
+                    + (f"; the baseline (μ = 0.5, batch) is at Δφ = {_fmt_diff(_diff(ref, b, 'phi_bulk'))}."
+                       if b is not None and _ok(b) else "."))
+        add("")
+    else:
+        add("No sweep runs in this suite.\n")
+
+    # ------------------------------------------------------------------ 4. stiff & extremes
+    add("## 4. Stiff and extreme cases\n")
+    add("### DEM stiffness: time step, cost and overlap against Young's modulus\n")
+    add("The time step is derived from the Rayleigh time of the smallest sphere (dt = 0.1 T_R, T_R ∝ E^-1/2). "
+        "Pass: the run settled and the largest overlap is below 5 % of the radius.\n")
+    fn = _stiffness_figure(out, stiff)
+    if fn:
+        add(f"![stiffness]({fn})\n")
+    add("| engine | scene | E (Pa) | dt (s) | steps | largest overlap | φ_bulk | run time | status | pass |")
+    add("|---|---|---|---|---|---|---|---|---|---|")
+    for (eng, sc), rs in sorted(stiff.items()):
+        for r in sorted(rs, key=lambda r: r["task"]["params"].get("E", 1e7)):
+            ru = r.get("run", {})
+            E = r["task"]["params"].get("E", 1e7)
+            ov = ru.get("overlap_max")
+            passed = _ok(r) and ov is not None and ov <= 0.05
+            add(f"| {ENGINE_LABEL[eng]} | {sc} | {E:.0e} | {ru.get('dt', float('nan')):.3g} | {ru.get('steps', '–')} | "
+                f"{'–' if ov is None else f'{ov:.2e}'} | {_fmt(_v(r, 'phi_bulk'), _e(r, 'phi_bulk'))} | "
+                f"{_t(r.get('wall_time'))} | {r['status']} | {'PASS' if passed else 'FAIL'} |")
+    add("")
+    ref_rs = [r for r in results if r["task"].get("group") == "refusal"]
+    if ref_rs:
+        add("### Unstable settings, refused before anything runs\n")
+        add("| engine | settings | outcome | message | pass |")
+        add("|---|---|---|---|---|")
+        for r in ref_rs:
+            p = {k: v for k, v in r["task"]["params"].items() if k not in ("count", "base")}
+            msg = (r.get("error") or "").replace("|", "/").replace("\n", " ")[:260]
+            add(f"| {ENGINE_LABEL[r['task']['engine']]} | {p} | {r['status']} | {msg} | "
+                f"{'PASS' if r.get('passed') else 'FAIL'} |")
+        add("")
+    ex = [r for r in results if r["task"].get("group") == "extreme"]
+    if ex:
+        add("### SDBD extreme cases, with their invariants checked\n")
+        add("Independent check: `sdbd.verify.check_packing` (overlaps between bodies, walls and fixed spheres "
+            "with periodic images; stability of every body against the bodies deposited before it, by finite "
+            "trial motions, not by the engine's formulas). Engine counters: overlap violations and event-guard "
+            "freezes recorded by the kernels.\n")
+        add("| case | N bodies | spheres | checks | numbers | run time | pass |")
+        add("|---|---|---|---|---|---|---|")
+        for r in ex:
+            ch = r.get("checks", {})
+            nums = []
+            if _v(r, "phi_bulk") is not None:
+                nums.append(f"φ_bulk {_fmt(_v(r, 'phi_bulk'), _e(r, 'phi_bulk'))}")
+            if _v(r, "z_sphere") is not None:
+                nums.append(f"Z {_fmt(_v(r, 'z_sphere'), _e(r, 'z_sphere'), 3)}")
+            ver = r.get("verify") or {}
+            if "max_overlap" in ver:
+                nums.append(f"max overlap {ver['max_overlap']:.1e} r, unstable {ver['n_unstable']}, "
+                            f"marginal {ver.get('n_marginal')}, few supports {ver.get('n_few_supports')}")
+            c = (r.get("run") or {}).get("counters", {})
+            if c:
+                nums.append(f"guard hits {c.get('guard_hits')}, redrops {c.get('redrops')}, "
+                            f"overlap violations {c.get('overlap_violations')}")
+            chk = "; ".join(f"{k}: {'pass' if v['pass'] else 'FAIL'}" for k, v in ch.items())
+            if r["status"] != "ok":
+                chk = f"run {r['status']}: {(r.get('error') or '')[:200]}"
+            add(f"| {r['task']['params'].get('case')} | {r['task']['scene']['count']} | "
+                f"{(r.get('run') or {}).get('n_spheres', '–')} | {chk} | {'; '.join(nums)} | "
+                f"{_t(r.get('wall_time'))} (+ check {_t(r.get('verify_time'))}) | "
+                f"{'PASS' if r.get('passed') and r['status'] == 'ok' else 'FAIL'} |")
+        add("")
+    # SDBD scene invariants (every SDBD bed is checked)
+    chk_rows = [r for r in results if r["task"]["engine"] == "sdbd" and (r.get("verify") or {}).get("method")
+                and r["task"].get("group") != "extreme"]
+    if chk_rows:
+        add("### Independent check of every verified SDBD bed\n")
+        add("| task | result | max overlap (r) | unstable | marginal | few supports | check time |")
+        add("|---|---|---|---|---|---|---|")
+        for r in chk_rows:
+            v = r["verify"]
+            mo = v.get("max_overlap")
+            add(f"| {r['id']} | {'ok' if v.get('ok') else 'FAIL'} | {'–' if mo is None else f'{mo:.1e}'} | "
+                f"{v.get('n_unstable', '–')} | {v.get('n_marginal', '–')} | {v.get('n_few_supports', '–')} | "
+                f"{_t(v.get('seconds'))} |")
+        add("")
+
+    # ------------------------------------------------------------------ 5/6
+    add("## 5. Software, machine, seeds\n")
+    add("| software | version |")
+    add("|---|---|")
+    for k, v in summary["versions"].items():
+        add(f"| {k} | {v} |")
+    add("")
+    m = summary["machine"]
+    add("Machine: " + ", ".join(f"{k} {v}" for k, v in m.items()) + ".\n")
+    add("Seeds: every SDBD scene uses scene seed 1 (seed repeats 2, 3, ...; extremes 1–3), every DEM scene seed "
+        "11 (the engine seed is derived from it); each task's seeds are in `summary.json` (`seeds`).\n")
+    add(f"Regenerate: `{summary['command']}` (add `--compare reports/{summary['suite']}/summary.json` for the "
+        "regression check; tolerances in `summary.json` → `tolerances`).\n")
+    add("## 6. Runs that did not finish as expected\n")
+    if not bad:
+        add("None: every run finished (refusals were expected).\n")
+    else:
+        add("| task | status | error |")
+        add("|---|---|---|")
+        for r in bad:
+            msg = (r.get("error") or "").replace("|", "/").replace("\n", " ")[:400]
+            add(f"| {r['id']} | {r['status']} | {msg} |")
+        add("")
+    (out / "report.md").write_text("\n".join(L) + "\n")
+
+
+def _limit_section(main, matched, dem):
+    """What the SDBD limit predicts, tested with the measured numbers."""
+    L = ["### What the SDBD limit predicts, and what was measured\n"]
+    zb = [(sc, _v(r, "z_body"), _e(r, "z_body")) for sc, r in main.items() if _ok(r) and _v(r, "z_body") is not None]
+    if zb:
+        L.append("**P1 — isostatic beds.** Every SDBD body freezes on exactly three support contacts (or a wall), and "
+                 "never gains or loses one later; each contact is shared by two bodies, so the bulk Z per body "
+                 "must be 6 for every shape. Measured Z/body (largest SDBD bed of each scene): "
+                 + ", ".join(f"{sc} {_fmt(v, e)}" for sc, v, e in zb) + ". DEM beds are not bound to this: "
+                 + ", ".join(f"{ENGINE_LABEL[e]} {sc} Z/body {_v(r, 'z_body'):.2f} ± {_e(r, 'z_body'):.2f}"
+                             for (sc, e), r in dem.items() if _ok(r) and _v(r, "z_body") is not None) + ".\n")
+    dphi = []
+    for (sc, e), r in dem.items():
+        ref = matched.get(sc)
+        if ref is not None and _ok(r) and _ok(ref):
+            dphi.append((sc, e, _diff(ref, r, "phi_bulk")))
+    if dphi:
+        L.append("**P2 — no sliding, no inertia: looser than DEM, and more so for elongated bodies.** A SDBD body "
+                 "stops at the first stable position on its way down; a DEM body with finite friction can still "
+                 "slide and is pushed by later impacts. Measured φ_DEM − φ_SDBD (same base and count): "
+                 + "; ".join(f"{ENGINE_LABEL[e]} {sc} {_fmt_diff(d)}" for sc, e, d in dphi) + ".")
+        sph = [d[0] for sc, e, d in dphi if sc.startswith("sphere")]
+        rod = [d[0] for sc, e, d in dphi if sc.startswith("rod")]
+        if sph and rod:
+            L.append(f" The gap is {np.mean(rod) / max(np.mean(sph), 1e-9):.1f} times larger for rod-3 "
+                     f"({np.mean(rod):+.3f}) than for spheres ({np.mean(sph):+.3f})"
+                     + (": prediction confirmed." if np.mean(rod) > np.mean(sph) > 0 else
+                        ": prediction NOT confirmed by these runs."))
+        L.append("\n")
+    sv = [(sc, e, r) for (sc, e), r in dem.items() if _ok(r) and _v(r, "S_vertical") is not None]
+    if sv:
+        L.append("**P3 — frozen once stable: orientation order.** In SDBD a rod keeps the orientation in which it "
+                 "first becomes stable (often resting on two pivots, tilted); in DEM rods keep sliding and "
+                 "toppling until they lie flatter. Prediction: S_vert (−½ = all horizontal) is closer to −½ in "
+                 "DEM than in SDBD. Measured: ")
+        parts = []
+        for sc, e, r in sv:
+            ref = matched.get(sc)
+            if ref is not None and _v(ref, "S_vertical") is not None:
+                d = _diff(ref, r, "S_vertical")
+                parts.append(f"{sc}: SDBD {_fmt(_v(ref, 'S_vertical'), _e(ref, 'S_vertical'), 3)}, "
+                             f"{ENGINE_LABEL[e]} {_fmt(_v(r, 'S_vertical'), _e(r, 'S_vertical'), 3)} "
+                             f"(Δ {_fmt_diff(d, 3)}, {'confirmed' if d[0] < 0 else 'not confirmed'})")
+        L.append("; ".join(parts) + ".\n")
+    zs = [(sc, e, r) for (sc, e), r in dem.items() if _ok(r) and sc.startswith("sphere")]
+    if zs:
+        L.append("**P4 — spheres: Z = 6 in SDBD against Z < 6 in frictional DEM.** SDBD spheres are isostatic "
+                 "with infinite friction (Z = 6.00, spec); frictional DEM beds are hypostatic-to-isostatic "
+                 "(4 ≤ Z ≤ 6) and reach 6 only as μ → ∞. Measured: "
+                 + "; ".join(f"{ENGINE_LABEL[e]} {sc} Z/sphere {_fmt(_v(r, 'z_sphere'), _e(r, 'z_sphere'), 3)}"
+                             for sc, e, r in zs) + ".\n")
+    return "\n".join(L)
