@@ -107,7 +107,7 @@ _INFO_KEYS = ("margin", "contact_tol", "diameter", "region", "engine", "n_sphere
 
 def measure(bed, margin=3.0, contact_tol=DEFAULT_CONTACT_TOL, diameter=None, region=None,
             rdf=False, rdf_r_max=None, rdf_max_reference=None, orientation=None,
-            body_frame_axis=None, n_qmc=2048, seed=0, rattler_min=3, block_height=2.5):
+            body_frame_axis=None, n_qmc=1024, seed=0, rattler_min=3, block_height=2.5):
     """Measure every metric of a bed.
 
     Parameters

@@ -44,7 +44,7 @@ def _images(centers, radii, bed, lateral):
     return centers, radii, idx
 
 
-def solid_volume_zbins(bed, edges, lateral=None, n_qmc=2048, seed=0):
+def solid_volume_zbins(bed, edges, lateral=None, n_qmc=1024, seed=0):
     """Solid (union) volume of the bed's bodies per z-bin inside a lateral region.
 
     Parameters
@@ -123,7 +123,7 @@ class PackingFraction(Analysis):
     block_height : float
         Height of the z-slab blocks of the block average, in diameters (default 2.5).
     n_qmc : int
-        QMC points per overlapping sphere of an aggregate (default 2048).
+        QMC points per overlapping sphere of an aggregate (default 1024).
     seed : int
         Seed of the QMC scrambling and shifts.
 
@@ -136,7 +136,7 @@ class PackingFraction(Analysis):
     QMC part of the union volumes (0 when exact); ``phi_err`` combines both in quadrature.
     """
 
-    def __init__(self, margin=3.0, region=None, diameter=None, block_height=2.5, n_qmc=2048,
+    def __init__(self, margin=3.0, region=None, diameter=None, block_height=2.5, n_qmc=1024,
                  seed=0):
         super().__init__(margin, region, diameter)
         self.block_height = check_positive("block_height", block_height, allow_none=False)
@@ -186,7 +186,7 @@ class PhiProfile(Analysis):
         As :class:`PackingFraction`.
     """
 
-    def __init__(self, bin_width=0.05, margin=3.0, region=None, diameter=None, n_qmc=2048,
+    def __init__(self, bin_width=0.05, margin=3.0, region=None, diameter=None, n_qmc=1024,
                  seed=0):
         super().__init__(margin, region, diameter)
         self.bin_width = check_positive("bin_width", bin_width, allow_none=False)
@@ -241,7 +241,7 @@ class RadialPhiProfile(Analysis):
         As :class:`PackingFraction`.
     """
 
-    def __init__(self, bin_width=0.05, margin=3.0, region=None, diameter=None, n_qmc=2048,
+    def __init__(self, bin_width=0.05, margin=3.0, region=None, diameter=None, n_qmc=1024,
                  seed=0):
         super().__init__(margin, region, diameter)
         self.bin_width = check_positive("bin_width", bin_width, allow_none=False)

@@ -8,14 +8,20 @@ The solid volume of a body ``U = ∪_i s_i`` inside a region ``R`` is decomposed
 The first sum is exact (:mod:`validation.lib.geometry`). The correction term is zero for a
 sphere that overlaps no earlier sphere of its body (every sphere of a sphere bed), exact (lens
 volume, closed form) when the sphere overlaps exactly one earlier sphere and the lens lies in a
-single bin, exact in total and split among bins by randomised quasi-Monte Carlo when it
+single bin, Σ of exact lenses minus a QMC estimate of the multiple-overlap excess when the
+sphere overlaps several earlier spheres and lies in a single bin (a control variate: only the
+small triple-overlap volume is sampled), exact in total and split among bins by randomised
+quasi-Monte Carlo when it
 overlaps exactly one earlier sphere whose lens spans several bins, and otherwise estimated by
-randomised quasi-Monte Carlo: ``n`` scrambled-Sobol points
-uniform in ``s_i``, shifted per sphere by a seeded Cranley–Patterson rotation so that the
-estimates of different spheres are independent. The stated error is the binomial standard
-deviation ``V_i sqrt(p(1-p)/n)`` per sphere and bin, summed in quadrature; this is an upper
-bound for randomised QMC (its true error is smaller) and the per-bin variances are summed for
-groups of bins, which over-states the error again (the multinomial covariances are negative).
+randomised quasi-Monte Carlo: ``n`` scrambled-Sobol points in ``s_i`` (radius from the first
+coordinate, direction from the other two), randomised per sphere by a seeded Cranley–Patterson
+shift of the radial coordinate and a uniform random rotation of the directions, so that every
+point is uniform in the ball and the estimates of different
+spheres are independent (hence unbiased). The stated error is the plain Monte Carlo standard
+deviation (binomial, ``V_i sqrt(p(1-p)/n)``, or that of the sampled excess) per sphere and bin, summed in quadrature over
+spheres; randomised QMC is in practice more accurate than that (checked against brute-force
+sampling in the tests), and per-bin variances summed over groups of bins over-state the
+error again (the multinomial covariances are negative).
 """
 
 from __future__ import annotations
@@ -135,14 +141,208 @@ def _bin_of(mode, lat, p, x, y, z, box, periodic, edges):
 
 
 @nb.njit(cache=True)
-def _correction(mode, lat, p, box, periodic, edges, centers, radii, body, offset, earlier,
-                pts, seed, out, var):
-    M = centers.shape[0]
-    nq = pts.shape[0]
+def _uniform(state):
+    z, state = _splitmix(state)
+    return (z >> np.uint64(11)) * (1.0 / 9007199254740992.0), state
+
+
+@nb.njit(cache=True)
+def _one_sphere(i, mode, lat, p, box, periodic, edges, centers, radii, offset, earlier, u0s,
+                dirs, seed, lateral_cut_periodic, hits, outr, varr):
+    """Correction of one sphere into ``outr``/``varr``; returns 1 if exact, 2 if QMC."""
+    nq = u0s.shape[0]
     nb_ = edges.shape[0] - 1
-    hits = np.zeros(nb_, dtype=np.int64)
-    n_exact = 0
-    n_qmc = 0
+    a = offset[i]
+    b = offset[i + 1]
+    ci = centers[i]
+    ri = radii[i]
+    Vi = 4.0 / 3.0 * math.pi * ri * ri * ri
+    if b - a == 1 and not lateral_cut_periodic:
+        j = earlier[a]
+        cj = centers[j]
+        rj = radii[j]
+        # bounding box of the lens
+        lo0 = max(ci[0] - ri, cj[0] - rj)
+        hi0 = min(ci[0] + ri, cj[0] + rj)
+        lo1 = max(ci[1] - ri, cj[1] - rj)
+        hi1 = min(ci[1] + ri, cj[1] + rj)
+        lo2 = max(ci[2] - ri, cj[2] - rj)
+        hi2 = min(ci[2] + ri, cj[2] + rj)
+        single = -1
+        if mode == 0:
+            # (a convex lateral region not cut across a periodic axis: corners suffice)
+            k0 = _bin_of(0, lat, p, lo0, lo1, lo2, box, periodic, edges)
+            ok = k0 >= 0
+            if ok:
+                for (xx, yy, zz) in ((hi0, lo1, lo2), (lo0, hi1, lo2), (hi0, hi1, lo2),
+                                     (lo0, lo1, hi2), (hi0, lo1, hi2), (lo0, hi1, hi2),
+                                     (hi0, hi1, hi2)):
+                    if _bin_of(0, lat, p, xx, yy, zz, box, periodic, edges) != k0:
+                        ok = False
+                        break
+            if ok:
+                single = k0
+        else:
+            if lo2 >= p[2] and hi2 <= p[3]:
+                # radial range of the bbox about the axis
+                dx = max(p[0] - hi0, 0.0, lo0 - p[0])
+                dy = max(p[1] - hi1, 0.0, lo1 - p[1])
+                dmin = math.sqrt(dx * dx + dy * dy)
+                fx = max(abs(lo0 - p[0]), abs(hi0 - p[0]))
+                fy = max(abs(lo1 - p[1]), abs(hi1 - p[1]))
+                dmax = math.sqrt(fx * fx + fy * fy)
+                if dmin >= edges[0] and dmax <= edges[nb_]:
+                    k0 = np.searchsorted(edges, dmin, side="right") - 1
+                    k1 = np.searchsorted(edges, dmax, side="right") - 1
+                    if k1 >= nb_:
+                        k1 = nb_ - 1
+                    if k0 == k1 and k0 >= 0:
+                        single = k0
+        if single >= 0:
+            d = math.sqrt((ci[0] - cj[0]) ** 2 + (ci[1] - cj[1]) ** 2
+                          + (ci[2] - cj[2]) ** 2)
+            outr[single] -= _lens(ri, rj, d)
+            return 1
+    # does the whole sphere lie in one bin? then only the multi-overlap excess needs QMC
+    whole = -1
+    if not lateral_cut_periodic:
+        if mode == 0:
+            k0 = _bin_of(0, lat, p, ci[0] - ri, ci[1] - ri, ci[2] - ri, box, periodic, edges)
+            ok = k0 >= 0
+            if ok:
+                for (xx, yy, zz) in ((1.0, -1.0, -1.0), (-1.0, 1.0, -1.0), (1.0, 1.0, -1.0),
+                                     (-1.0, -1.0, 1.0), (1.0, -1.0, 1.0), (-1.0, 1.0, 1.0),
+                                     (1.0, 1.0, 1.0)):
+                    if _bin_of(0, lat, p, ci[0] + xx * ri, ci[1] + yy * ri, ci[2] + zz * ri,
+                               box, periodic, edges) != k0:
+                        ok = False
+                        break
+            if ok:
+                whole = k0
+        elif ci[2] - ri >= p[2] and ci[2] + ri <= p[3]:
+            D = math.sqrt((ci[0] - p[0]) ** 2 + (ci[1] - p[1]) ** 2)
+            if D - ri >= edges[0] and D + ri <= edges[nb_]:
+                k0 = np.searchsorted(edges, max(D - ri, 0.0), side="right") - 1
+                k1 = np.searchsorted(edges, D + ri, side="right") - 1
+                if k1 >= nb_:
+                    k1 = nb_ - 1
+                if k0 == k1 and k0 >= 0:
+                    whole = k0
+    # randomised QMC in sphere i
+    st = np.uint64(seed) * np.uint64(1000003) + np.uint64(i)
+    sh, st = _uniform(st)
+    v1, st = _uniform(st)
+    v2, st = _uniform(st)
+    v3, st = _uniform(st)
+    # uniform random rotation (Shoemake)
+    qa = math.sqrt(1.0 - v1)
+    qb = math.sqrt(v1)
+    qx = qa * math.sin(2.0 * math.pi * v2)
+    qy = qa * math.cos(2.0 * math.pi * v2)
+    qz = qb * math.sin(2.0 * math.pi * v3)
+    qw = qb * math.cos(2.0 * math.pi * v3)
+    R00 = 1 - 2 * (qy * qy + qz * qz)
+    R01 = 2 * (qx * qy - qz * qw)
+    R02 = 2 * (qx * qz + qy * qw)
+    R10 = 2 * (qx * qy + qz * qw)
+    R11 = 1 - 2 * (qx * qx + qz * qz)
+    R12 = 2 * (qy * qz - qx * qw)
+    R20 = 2 * (qx * qz - qy * qw)
+    R21 = 2 * (qy * qz + qx * qw)
+    R22 = 1 - 2 * (qx * qx + qy * qy)
+    if whole >= 0:
+        # |s_i ∩ ∪ s_j| = Σ_j |s_i ∩ s_j| (exact lenses) - ∫_{s_i} (m - 1)_+ , m = number of
+        # earlier spheres containing the point: QMC only for the multiple-overlap excess
+        lsum = 0.0
+        for t in range(a, b):
+            j = earlier[t]
+            cj = centers[j]
+            d = math.sqrt((ci[0] - cj[0]) ** 2 + (ci[1] - cj[1]) ** 2 + (ci[2] - cj[2]) ** 2)
+            lsum += _lens(ri, radii[j], d)
+        e1 = 0.0
+        e2 = 0.0
+        for q in range(nq):
+            u = u0s[q] + sh
+            if u >= 1.0:
+                u -= 1.0
+            rr = ri * np.cbrt(u)
+            d0 = dirs[q, 0]
+            d1 = dirs[q, 1]
+            d2 = dirs[q, 2]
+            x = ci[0] + rr * (R00 * d0 + R01 * d1 + R02 * d2)
+            y = ci[1] + rr * (R10 * d0 + R11 * d1 + R12 * d2)
+            z = ci[2] + rr * (R20 * d0 + R21 * d1 + R22 * d2)
+            m = 0
+            for t in range(a, b):
+                j = earlier[t]
+                cj = centers[j]
+                if (x - cj[0]) ** 2 + (y - cj[1]) ** 2 + (z - cj[2]) ** 2 < radii[j] ** 2:
+                    m += 1
+            if m > 1:
+                e1 += m - 1
+                e2 += (m - 1) * (m - 1)
+        mean = e1 / nq
+        outr[whole] -= lsum - Vi * mean
+        varr[whole] += Vi * Vi * max(e2 / nq - mean * mean, 0.0) / nq
+        return 2
+    hits[:] = 0
+    n_in = 0
+    for q in range(nq):
+        u = u0s[q] + sh
+        if u >= 1.0:
+            u -= 1.0
+        rr = ri * np.cbrt(u)
+        d0 = dirs[q, 0]
+        d1 = dirs[q, 1]
+        d2 = dirs[q, 2]
+        x = ci[0] + rr * (R00 * d0 + R01 * d1 + R02 * d2)
+        y = ci[1] + rr * (R10 * d0 + R11 * d1 + R12 * d2)
+        z = ci[2] + rr * (R20 * d0 + R21 * d1 + R22 * d2)
+        inside = False
+        for t in range(a, b):
+            j = earlier[t]
+            cj = centers[j]
+            if (x - cj[0]) ** 2 + (y - cj[1]) ** 2 + (z - cj[2]) ** 2 < radii[j] ** 2:
+                inside = True
+                break
+        if not inside:
+            continue
+        n_in += 1
+        k = _bin_of(mode, lat, p, x, y, z, box, periodic, edges)
+        if k >= 0:
+            hits[k] += 1
+    if b - a == 1 and n_in > 0:
+        # one earlier sphere: the lens volume is exact, QMC only splits it among bins
+        j = earlier[a]
+        cj = centers[j]
+        d = math.sqrt((ci[0] - cj[0]) ** 2 + (ci[1] - cj[1]) ** 2 + (ci[2] - cj[2]) ** 2)
+        L = _lens(ri, radii[j], d)
+        for k in range(nb_):
+            if hits[k] > 0:
+                pk = hits[k] / n_in
+                outr[k] -= L * pk
+                varr[k] += L * L * pk * (1.0 - pk) / n_in
+        return 2
+    for k in range(nb_):
+        if hits[k] > 0:
+            pk = hits[k] / nq
+            outr[k] -= Vi * pk
+            varr[k] += Vi * Vi * pk * (1.0 - pk) / nq
+    return 2
+
+
+@nb.njit(parallel=True, cache=True)
+def _correction(mode, lat, p, box, periodic, edges, centers, radii, offset, earlier, todo,
+                u0s, dirs, seed, nchunks, out, var):
+    """Overlap correction for the spheres ``todo`` (those with earlier overlaps).
+
+    QMC points: radial coordinates ``u0s`` (nq,) and unit directions ``dirs`` (nq, 3) of a
+    scrambled Sobol set; per sphere a seeded Cranley–Patterson shift of ``u0`` and a uniform
+    random rotation of the directions make each point uniform in the ball, independently
+    between spheres.
+    """
+    nb_ = edges.shape[0] - 1
+    nt = todo.shape[0]
     lateral_cut_periodic = False
     if mode == 0 and lat == 1:
         if periodic[0] and (p[0] > -1e299 or p[1] < 1e299):
@@ -151,115 +351,21 @@ def _correction(mode, lat, p, box, periodic, edges, centers, radii, body, offset
             lateral_cut_periodic = True
     if mode == 0 and lat == 2 and (periodic[0] or periodic[1]):
         lateral_cut_periodic = True
-    for i in range(M):
-        a = offset[i]
-        b = offset[i + 1]
-        if b == a:
-            continue
-        ci = centers[i]
-        ri = radii[i]
-        Vi = 4.0 / 3.0 * math.pi * ri * ri * ri
-        if b - a == 1 and not lateral_cut_periodic:
-            j = earlier[a]
-            cj = centers[j]
-            rj = radii[j]
-            # bounding box of the lens
-            lo0 = max(ci[0] - ri, cj[0] - rj)
-            hi0 = min(ci[0] + ri, cj[0] + rj)
-            lo1 = max(ci[1] - ri, cj[1] - rj)
-            hi1 = min(ci[1] + ri, cj[1] + rj)
-            lo2 = max(ci[2] - ri, cj[2] - rj)
-            hi2 = min(ci[2] + ri, cj[2] + rj)
-            single = -1
-            if mode == 0:
-                # (a convex lateral region not cut across a periodic axis: corners suffice)
-                k0 = _bin_of(0, lat, p, lo0, lo1, lo2, box, periodic, edges)
-                ok = k0 >= 0
-                if ok:
-                    for (xx, yy, zz) in ((hi0, lo1, lo2), (lo0, hi1, lo2), (hi0, hi1, lo2),
-                                         (lo0, lo1, hi2), (hi0, lo1, hi2), (lo0, hi1, hi2),
-                                         (hi0, hi1, hi2)):
-                        if _bin_of(0, lat, p, xx, yy, zz, box, periodic, edges) != k0:
-                            ok = False
-                            break
-                if ok:
-                    single = k0
-            else:
-                if lo2 >= p[2] and hi2 <= p[3]:
-                    # radial range of the bbox about the axis
-                    dx = max(p[0] - hi0, 0.0, lo0 - p[0])
-                    dy = max(p[1] - hi1, 0.0, lo1 - p[1])
-                    dmin = math.sqrt(dx * dx + dy * dy)
-                    fx = max(abs(lo0 - p[0]), abs(hi0 - p[0]))
-                    fy = max(abs(lo1 - p[1]), abs(hi1 - p[1]))
-                    dmax = math.sqrt(fx * fx + fy * fy)
-                    if dmin >= edges[0] and dmax <= edges[nb_]:
-                        k0 = np.searchsorted(edges, dmin, side="right") - 1
-                        k1 = np.searchsorted(edges, dmax, side="right") - 1
-                        if k1 >= nb_:
-                            k1 = nb_ - 1
-                        if k0 == k1 and k0 >= 0:
-                            single = k0
-            if single >= 0:
-                d = math.sqrt((ci[0] - cj[0]) ** 2 + (ci[1] - cj[1]) ** 2 + (ci[2] - cj[2]) ** 2)
-                out[single] -= _lens(ri, rj, d)
-                n_exact += 1
-                continue
-        # randomised QMC in sphere i
-        n_qmc += 1
-        s0, st = _splitmix(np.uint64(seed) * np.uint64(1000003) + np.uint64(i))
-        s1, st = _splitmix(st)
-        s2, st = _splitmix(st)
-        sh0 = (s0 >> np.uint64(11)) * (1.0 / 9007199254740992.0)
-        sh1 = (s1 >> np.uint64(11)) * (1.0 / 9007199254740992.0)
-        sh2 = (s2 >> np.uint64(11)) * (1.0 / 9007199254740992.0)
-        hits[:] = 0
-        n_in = 0
-        for q in range(nq):
-            u0 = pts[q, 0] + sh0
-            u0 -= math.floor(u0)
-            u1 = pts[q, 1] + sh1
-            u1 -= math.floor(u1)
-            u2 = pts[q, 2] + sh2
-            u2 -= math.floor(u2)
-            rr = ri * u0 ** (1.0 / 3.0)
-            ct = 2.0 * u1 - 1.0
-            stt = math.sqrt(max(0.0, 1.0 - ct * ct))
-            ph = 2.0 * math.pi * u2
-            x = ci[0] + rr * stt * math.cos(ph)
-            y = ci[1] + rr * stt * math.sin(ph)
-            z = ci[2] + rr * ct
-            inside = False
-            for t in range(a, b):
-                j = earlier[t]
-                cj = centers[j]
-                if (x - cj[0]) ** 2 + (y - cj[1]) ** 2 + (z - cj[2]) ** 2 < radii[j] * radii[j]:
-                    inside = True
-                    break
-            if not inside:
-                continue
-            n_in += 1
-            k = _bin_of(mode, lat, p, x, y, z, box, periodic, edges)
-            if k >= 0:
-                hits[k] += 1
-        if b - a == 1 and n_in > 0:
-            # one earlier sphere: the lens volume is exact, QMC only splits it among bins
-            j = earlier[a]
-            cj = centers[j]
-            d = math.sqrt((ci[0] - cj[0]) ** 2 + (ci[1] - cj[1]) ** 2 + (ci[2] - cj[2]) ** 2)
-            L = _lens(ri, radii[j], d)
-            for k in range(nb_):
-                if hits[k] > 0:
-                    pk = hits[k] / n_in
-                    out[k] -= L * pk
-                    var[k] += L * L * pk * (1.0 - pk) / n_in
-            continue
+    outc = np.zeros((nchunks, nb_))
+    varc = np.zeros((nchunks, nb_))
+    cnt = np.zeros((nchunks, 2), dtype=np.int64)
+    for ch in nb.prange(nchunks):
+        hits = np.zeros(nb_, dtype=np.int64)
+        for tt in range(ch * nt // nchunks, (ch + 1) * nt // nchunks):
+            how = _one_sphere(todo[tt], mode, lat, p, box, periodic, edges, centers, radii,
+                              offset, earlier, u0s, dirs, seed, lateral_cut_periodic, hits,
+                              outc[ch], varc[ch])
+            cnt[ch, how - 1] += 1
+    for ch in range(nchunks):
         for k in range(nb_):
-            if hits[k] > 0:
-                pk = hits[k] / nq
-                out[k] -= Vi * pk
-                var[k] += Vi * Vi * pk * (1.0 - pk) / nq
-    return n_exact, n_qmc
+            out[k] += outc[ch, k]
+            var[k] += varc[ch, k]
+    return cnt[:, 0].sum(), cnt[:, 1].sum()
 
 
 class OverlapCorrection:
@@ -279,7 +385,7 @@ class OverlapCorrection:
     seed : int
     """
 
-    def __init__(self, centers, radii, body, box, periodic, n_qmc=2048, seed=0):
+    def __init__(self, centers, radii, body, box, periodic, n_qmc=1024, seed=0):
         if int(n_qmc) < 16:
             raise ValueError(f"n_qmc must be at least 16, got {n_qmc}")
         self.centers = np.ascontiguousarray(centers, dtype=np.float64)
@@ -289,7 +395,12 @@ class OverlapCorrection:
         self.periodic = np.asarray(periodic, dtype=np.bool_)
         self.offset, self.earlier = overlap_pairs(self.centers, self.radii, self.body)
         self.seed = int(seed)
-        self.pts = unit_qmc(n_qmc, seed=self.seed)
+        pts = unit_qmc(n_qmc, seed=self.seed)
+        ct = 2.0 * pts[:, 1] - 1.0
+        st = np.sqrt(np.maximum(0.0, 1.0 - ct * ct))
+        ph = 2.0 * np.pi * pts[:, 2]
+        self.u0 = np.ascontiguousarray(pts[:, 0])
+        self.dirs = np.ascontiguousarray(np.stack([st * np.cos(ph), st * np.sin(ph), ct], 1))
         self.n_exact = 0
         self.n_qmc = 0
 
@@ -323,8 +434,10 @@ class OverlapCorrection:
         var = np.zeros(edges.size - 1)
         if not self.any:
             return out, var
+        todo = np.flatnonzero(np.diff(self.offset) > 0).astype(np.int64)
+        nchunks = max(1, min(8 * nb.get_num_threads(), todo.size))
         ne, nq = _correction(mode, lat, p, self.box, self.periodic, edges, self.centers,
-                             self.radii, self.body, self.offset, self.earlier, self.pts,
-                             self.seed, out, var)
+                             self.radii, self.offset, self.earlier, todo, self.u0, self.dirs,
+                             self.seed, nchunks, out, var)
         self.n_exact, self.n_qmc = int(ne), int(nq)
         return out, var
