@@ -184,8 +184,9 @@ class MDAnalysisRDF(RDF):
     points are shifted inside it, so that no image is ever within ``r_max``. ``InterRDF`` is run
     with ``g1`` = the reference atoms and ``g2`` = all atoms ordered references first, with
     ``exclusion_block=(1, 1)``: pair ``(i, j)`` is dropped when ``i == j`` in group order,
-    which is exactly the self pairs. With ``exclude_same_body``, ``exclude_same="residue"`` instead (it drops
-    the self pairs as well; MDAnalysis does not accept both options together).
+    which is exactly the self pairs. With ``exclude_same_body``, ``exclude_same="residue"``
+    instead (it drops the self pairs as well; MDAnalysis does not accept both options
+    together).
     ``range=(0, r_max)`` is always passed. Only ``results.count`` is used: InterRDF's own
     normalisation divides by the box volume, which is meaningless with padded open axes, so the
     counts are normalised by the bulk density as in :class:`RDF`.

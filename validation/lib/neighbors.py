@@ -38,7 +38,7 @@ def min_image(d, bed):
 
 
 def pairs_within(points, bed, rmax):
-    """All pairs ``i < j`` closer than ``rmax`` (minimum image), as ``(pairs (K, 2), dist (K,))``."""
+    """All pairs ``i < j`` closer than ``rmax`` (minimum image): ``(pairs (K, 2), dist (K,))``."""
     tree = make_tree(points, bed)
     p = tree.query_pairs(float(rmax), output_type="ndarray")
     if p.size == 0:

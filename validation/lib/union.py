@@ -5,23 +5,26 @@ The solid volume of a body ``U = ∪_i s_i`` inside a region ``R`` is decomposed
 
     |U ∩ R| = Σ_i |s_i ∩ R|  -  Σ_i |s_i ∩ R ∩ ∪_{j<i} s_j| .
 
-The first sum is exact (:mod:`validation.lib.geometry`). The correction term is zero for a
-sphere that overlaps no earlier sphere of its body (every sphere of a sphere bed), exact (lens
-volume, closed form) when the sphere overlaps exactly one earlier sphere and the lens lies in a
-single bin, Σ of exact lenses minus a QMC estimate of the multiple-overlap excess when the
-sphere overlaps several earlier spheres and lies in a single bin (a control variate: only the
-small triple-overlap volume is sampled), exact in total and split among bins by randomised
-quasi-Monte Carlo when it
-overlaps exactly one earlier sphere whose lens spans several bins, and otherwise estimated by
-randomised quasi-Monte Carlo: ``n`` scrambled-Sobol points in ``s_i`` (radius from the first
-coordinate, direction from the other two), randomised per sphere by a seeded Cranley–Patterson
-shift of the radial coordinate and a uniform random rotation of the directions, so that every
-point is uniform in the ball and the estimates of different
-spheres are independent (hence unbiased). The stated error is the plain Monte Carlo standard
-deviation (binomial, ``V_i sqrt(p(1-p)/n)``, or that of the sampled excess) per sphere and bin, summed in quadrature over
-spheres; randomised QMC is in practice more accurate than that (checked against brute-force
-sampling in the tests), and per-bin variances summed over groups of bins over-state the
-error again (the multinomial covariances are negative).
+The first sum is exact (:mod:`validation.lib.geometry`). The correction term of sphere ``i``:
+
+* is zero when it overlaps no earlier sphere of its body (every sphere of a sphere bed);
+* is the exact lens volume when it overlaps exactly one earlier sphere and the lens lies in
+  one bin; when the lens spans several bins the total stays exact and randomised QMC only
+  splits it among the bins;
+* when it overlaps several earlier spheres and lies in one bin: the sum of the exact lenses
+  minus a QMC estimate of the multiple-overlap excess ``∫ (m - 1)_+`` (``m`` = number of
+  earlier spheres containing the point), a control variate;
+* otherwise a randomised QMC estimate.
+
+QMC: ``n`` scrambled-Sobol points in ``s_i`` (radius from the first coordinate, direction from
+the other two), randomised per sphere by a seeded Cranley–Patterson shift of the radial
+coordinate and a uniform random rotation of the directions, so that every point is uniform in
+the ball and the estimates of different spheres are independent (hence unbiased). The stated
+error is the plain Monte Carlo standard deviation (binomial ``V_i sqrt(p(1-p)/n)``, or that
+of the sampled excess) per sphere and bin, summed in quadrature over spheres; randomised QMC
+is in practice more accurate (checked against brute-force sampling in the tests), and per-bin
+variances summed over groups of bins over-state the error again (the multinomial
+covariances are negative).
 """
 
 from __future__ import annotations
