@@ -110,3 +110,18 @@ def test_bulk_selection_and_errors():
         Coordination(contact_tol=-1)
     with pytest.raises(ValueError, match="rattler_min"):
         Coordination(rattler_min=1.5)
+
+
+def test_cell_list_and_ckdtree_pair_search_agree():
+    from validation.lib.neighbors import pairs_within
+    from validation.lib.pairhist import pairs_within_cells
+    from validation.testing import jittered_fcc_bed
+
+    for b in (jittered_fcc_bed((6, 6, 10), jitter=0.02, seed=1),
+              jittered_fcc_bed((2, 2, 10), jitter=0.02, seed=2),  # fewer cells than stencil
+              Bed(jittered_fcc_bed((5, 5, 5), jitter=0.02).sphere_centers, np.full(500, 0.5))):
+        p1, d1 = pairs_within(b.wrapped_centers, b, 1.02)
+        p2, d2 = pairs_within_cells(b.wrapped_centers, 1.02, b.box, b.periodic)
+        o = np.lexsort((p1[:, 1], p1[:, 0]))
+        np.testing.assert_array_equal(p1[o], p2)
+        np.testing.assert_allclose(d1[o], d2, rtol=1e-14)

@@ -19,6 +19,7 @@ import numpy as np
 
 from ._base import Analysis, check_positive, result
 from .lib.neighbors import make_tree, min_image, pairs_within
+from .lib.pairhist import pairs_within_cells
 from .lib.stats import block_mean
 
 __all__ = ["Coordination", "DEFAULT_CONTACT_TOL"]
@@ -79,7 +80,11 @@ class Coordination(Analysis):
         M, N = bed.n_spheres, bed.n_bodies
 
         # sphere-sphere
-        pairs, dist = pairs_within(c, bed, 2.0 * r.max() * (1.0 + tol))
+        rs = 2.0 * r.max() * (1.0 + tol)
+        if all(not bed.periodic[a] or rs < 0.5 * bed.box[a] for a in range(2)):
+            pairs, dist = pairs_within_cells(c, rs, bed.box, bed.periodic)  # parallel
+        else:  # tiny periodic cells: cKDTree handles any image count
+            pairs, dist = pairs_within(c, bed, rs)
         i, j = pairs[:, 0], pairs[:, 1]
         s = r[i] + r[j]
         gap = dist - s

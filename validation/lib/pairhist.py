@@ -12,7 +12,7 @@ import math
 import numba as nb
 import numpy as np
 
-__all__ = ["pair_histogram"]
+__all__ = ["pair_histogram", "pairs_within_cells", "build_cells"]
 
 
 @nb.njit(cache=True)
@@ -121,36 +121,108 @@ def _hist(p, ref, ident, use_ident, cell3, start, n, per, wrap_pair, L, lo, cs, 
     return out.sum(axis=0)
 
 
-def pair_histogram(points, ref, edges, box=(0.0, 0.0), periodic=(False, False), ident=None,
-                   cells_per_rmax=2):
-    """Counts of pairs (reference i, any j != i) per distance bin.
+@nb.njit(parallel=True, cache=True)
+def _pairs(p, cell3, start, n, per, wrap_pair, L, lo, cs, offx, offy, offz, rmax, nchunks,
+           fill, base, I, J, D):
+    """Pairs ``i < j`` (sorted indices) within ``rmax``: counts per point (``fill`` False) or
+    written at ``base[i]`` into ``I, J, D`` (``fill`` True)."""
+    nref = p.shape[0]
+    cnt = np.zeros(nref, dtype=np.int64)
+    r2max = rmax * rmax
+    for ch in nb.prange(nchunks):
+        a0 = ch * nref // nchunks
+        a1 = (ch + 1) * nref // nchunks
+        for t in range(a0, a1):
+            i = t
+            w = base[i] if fill else 0
+            xi = p[i, 0]
+            yi = p[i, 1]
+            zi = p[i, 2]
+            ci0 = cell3[i, 0]
+            ci1 = cell3[i, 1]
+            ci2 = cell3[i, 2]
+            for ox in offx:
+                nx = ox if wrap_pair[0] else ci0 + ox  # all cells once, or offsets
+                sx = 0.0
+                if wrap_pair[0]:
+                    dxm = 0.0
+                else:
+                    clo = lo[0] + nx * cs[0]
+                    dxm = max(0.0, clo - xi, xi - clo - cs[0])
+                if wrap_pair[0]:
+                    pass
+                elif per[0]:
+                    if nx < 0:
+                        nx += n[0]
+                        sx = -L[0]
+                    elif nx >= n[0]:
+                        nx -= n[0]
+                        sx = L[0]
+                elif nx < 0 or nx >= n[0]:
+                    continue
+                if dxm * dxm >= r2max:
+                    continue
+                for oy in offy:
+                    ny = oy if wrap_pair[1] else ci1 + oy
+                    sy = 0.0
+                    if wrap_pair[1]:
+                        dym = 0.0
+                    else:
+                        clo = lo[1] + ny * cs[1]
+                        dym = max(0.0, clo - yi, yi - clo - cs[1])
+                    if wrap_pair[1]:
+                        pass
+                    elif per[1]:
+                        if ny < 0:
+                            ny += n[1]
+                            sy = -L[1]
+                        elif ny >= n[1]:
+                            ny -= n[1]
+                            sy = L[1]
+                    elif ny < 0 or ny >= n[1]:
+                        continue
+                    dxy = dxm * dxm + dym * dym
+                    if dxy >= r2max:
+                        continue
+                    for oz in offz:
+                        nz = ci2 + oz
+                        if nz < 0 or nz >= n[2]:
+                            continue
+                        clo = lo[2] + nz * cs[2]
+                        dzm = max(0.0, clo - zi, zi - clo - cs[2])
+                        if dxy + dzm * dzm >= r2max:
+                            continue
+                        c = (nx * n[1] + ny) * n[2] + nz
+                        xs = xi - sx
+                        ys = yi - sy
+                        for j in range(max(start[c], i + 1), start[c + 1]):
+                            dx = p[j, 0] - xs
+                            dy = p[j, 1] - ys
+                            dz = p[j, 2] - zi
+                            if wrap_pair[0]:
+                                dx -= L[0] * math.floor(dx / L[0] + 0.5)
+                            if wrap_pair[1]:
+                                dy -= L[1] * math.floor(dy / L[1] + 0.5)
+                            r2 = dx * dx + dy * dy + dz * dz
+                            if r2 < r2max:
+                                if fill:
+                                    I[w] = i
+                                    J[w] = j
+                                    D[w] = math.sqrt(r2)
+                                    w += 1
+                                else:
+                                    cnt[i] += 1
+    return cnt
 
-    Parameters
-    ----------
-    points : (M, 3) float
-        All points, wrapped into ``[0, L)`` on periodic axes.
-    ref : (R,) int
-        Indices of the reference points.
-    edges : (B+1,) float
-        Equally spaced bin edges starting at 0.
-    box : (2,) float
-        Periods ``Lx, Ly`` (used on periodic axes).
-    periodic : (2,) bool
-    ident : (M,) int, optional
-        Pairs with ``ident[i] == ident[j]`` are excluded (e.g. the body id).
-    cells_per_rmax : int
-        Cells per ``r_max`` along each axis (2 by default).
 
-    Returns
-    -------
-    (B,) float64 pair counts.
+def build_cells(points, rmax, box=(0.0, 0.0), periodic=(False, False), cells_per_rmax=2):
+    """Cell list of points for neighbour searches up to ``rmax`` (see :func:`pair_histogram`).
+
+    Returns ``(sorted points, order, inverse order, cell of each sorted point, cell start
+    offsets, cells per axis, periodic (3,), wrap_pair (3,), L (3,), lo (3,), cell size (3,),
+    cell offsets per axis)``.
     """
-    edges = np.asarray(edges, dtype=np.float64)
-    dr = float(edges[1] - edges[0])
-    nbins = edges.size - 1
-    if abs(edges[0]) > 0 or not np.allclose(np.diff(edges), dr, rtol=1e-9, atol=0):
-        raise ValueError("pair_histogram needs equal bins starting at 0")
-    rmax = float(edges[-1])
+    rmax = float(rmax)
     p = np.ascontiguousarray(points, dtype=np.float64)
     per = np.array([bool(periodic[0]), bool(periodic[1]), False])
     L = np.array([float(box[0]), float(box[1]), 0.0])
@@ -198,6 +270,41 @@ def pair_histogram(points, ref, edges, box=(0.0, 0.0), periodic=(False, False), 
     np.cumsum(np.bincount(flat, minlength=int(n.prod())), out=start[1:])
     ps = np.ascontiguousarray(p[order])
     c3 = np.ascontiguousarray(cell3[order])
+    return ps, order, inv, c3, start, n, per, wrap_pair, L, lo, cs, offs
+
+
+def pair_histogram(points, ref, edges, box=(0.0, 0.0), periodic=(False, False), ident=None,
+                   cells_per_rmax=2):
+    """Counts of pairs (reference i, any j != i) per distance bin.
+
+    Parameters
+    ----------
+    points : (M, 3) float
+        All points, wrapped into ``[0, L)`` on periodic axes.
+    ref : (R,) int
+        Indices of the reference points.
+    edges : (B+1,) float
+        Equally spaced bin edges starting at 0.
+    box : (2,) float
+        Periods ``Lx, Ly`` (used on periodic axes).
+    periodic : (2,) bool
+    ident : (M,) int, optional
+        Pairs with ``ident[i] == ident[j]`` are excluded (e.g. the body id).
+    cells_per_rmax : int
+        Cells per ``r_max`` along each axis (2 by default).
+
+    Returns
+    -------
+    (B,) float64 pair counts.
+    """
+    edges = np.asarray(edges, dtype=np.float64)
+    dr = float(edges[1] - edges[0])
+    nbins = edges.size - 1
+    if abs(edges[0]) > 0 or not np.allclose(np.diff(edges), dr, rtol=1e-9, atol=0):
+        raise ValueError("pair_histogram needs equal bins starting at 0")
+    rmax = float(edges[-1])
+    cl = build_cells(points, rmax, box, periodic, cells_per_rmax)
+    ps, order, inv, c3, start, n, per, wrap_pair, L, lo, cs, offs = cl
     refs = np.sort(inv[np.asarray(ref, dtype=np.int64)])  # sorted by cell: locality
     use_ident = ident is not None
     idt = np.ascontiguousarray(np.asarray(ident)[order] if use_ident else np.zeros(1),
@@ -206,3 +313,34 @@ def pair_histogram(points, ref, edges, box=(0.0, 0.0), periodic=(False, False), 
     h = _hist(ps, refs, idt, use_ident, c3, start, n, per, wrap_pair, L, lo, cs, offs[0],
               offs[1], offs[2], rmax, dr, nbins, nchunks)
     return h.astype(np.float64)
+
+
+def pairs_within_cells(points, rmax, box=(0.0, 0.0), periodic=(False, False)):
+    """All pairs ``i < j`` closer than ``rmax`` (minimum image on periodic axes), by a parallel
+    numba cell list; same result as :func:`validation.lib.neighbors.pairs_within`.
+
+    Returns
+    -------
+    pairs : (K, 2) int64, ``i < j`` original indices, sorted
+    dist : (K,) float64
+    """
+    cl = build_cells(points, rmax, box, periodic, cells_per_rmax=1)
+    ps, order, inv, c3, start, n, per, wrap_pair, L, lo, cs, offs = cl
+    nchunks = max(1, min(8 * nb.get_num_threads(), ps.shape[0]))
+    dummy_i = np.zeros(0, dtype=np.int64)
+    dummy_d = np.zeros(0)
+    cnt = _pairs(ps, c3, start, n, per, wrap_pair, L, lo, cs, offs[0], offs[1], offs[2],
+                 float(rmax), nchunks, False, dummy_i, dummy_i, dummy_i, dummy_d)
+    base = np.zeros(cnt.size + 1, dtype=np.int64)
+    np.cumsum(cnt, out=base[1:])
+    K = int(base[-1])
+    I = np.empty(K, dtype=np.int64)
+    J = np.empty(K, dtype=np.int64)
+    D = np.empty(K)
+    _pairs(ps, c3, start, n, per, wrap_pair, L, lo, cs, offs[0], offs[1], offs[2], float(rmax),
+           nchunks, True, base, I, J, D)
+    a = order[I]
+    b = order[J]
+    pairs = np.stack([np.minimum(a, b), np.maximum(a, b)], axis=1)
+    srt = np.lexsort((pairs[:, 1], pairs[:, 0]))
+    return pairs[srt], D[srt]
