@@ -722,7 +722,10 @@ def assemble_packing(scene, settings: DEMSettings, species: list[Species], posit
     meta = dict(meta)
     meta["readback"] = {"units": "scene length units (metres / length_unit)", "length_unit": L,
                         "rigidity_max_relative_strain": max_strain, "kabsch_max_residual": max_fit,
-                        "overlap": ov, "bodies": int(n), "spheres": int(len(pos))}
+                        "overlap": ov, "bodies": int(n), "spheres": int(len(pos)),
+                        "engine_body_ids": keys.tolist(),
+                        "body_identity": "packing body k is the engine's body engine_body_ids[k] (LIGGGHTS "
+                                         "id_multisphere or atom id, YADE clump insertion index)"}
     meta.setdefault("scene", scene.to_dict())
     return Packing(pos, rad, sphere_body, comps, com, quat, box, per, scene.templates, body_scale=scales,
                    walls=walls, fixed_centers=scene.fixed_centers, fixed_radii=scene.fixed_radii,
