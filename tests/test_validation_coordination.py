@@ -122,6 +122,7 @@ def test_cell_list_and_ckdtree_pair_search_agree():
               Bed(jittered_fcc_bed((5, 5, 5), jitter=0.02).sphere_centers, np.full(500, 0.5))):
         p1, d1 = pairs_within(b.wrapped_centers, b, 1.02)
         p2, d2 = pairs_within_cells(b.wrapped_centers, 1.02, b.box, b.periodic)
-        o = np.lexsort((p1[:, 1], p1[:, 0]))
-        np.testing.assert_array_equal(p1[o], p2)
-        np.testing.assert_allclose(d1[o], d2, rtol=1e-14)
+        o1 = np.lexsort((p1[:, 1], p1[:, 0]))
+        o2 = np.lexsort((p2[:, 1], p2[:, 0]))
+        np.testing.assert_array_equal(p1[o1], p2[o2])
+        np.testing.assert_allclose(d1[o1], d2[o2], rtol=1e-14)

@@ -128,8 +128,12 @@ class Coordination(Analysis):
         # per body
         bi, bj = body[i], body[j]
         zb = np.bincount(bi, minlength=N) + np.bincount(bj, minlength=N)
-        bp = np.unique(np.sort(np.stack([bi, bj], axis=1), axis=1), axis=0)
-        nb_ = np.bincount(bp[:, 0], minlength=N) + np.bincount(bp[:, 1], minlength=N)
+        if np.all(bed.spheres_per_body == 1):  # every pair is its own body pair
+            b0, b1 = bi, bj
+        else:
+            key = np.unique(np.minimum(bi, bj).astype(np.int64) * N + np.maximum(bi, bj))
+            b0, b1 = key // N, key % N
+        nb_ = np.bincount(b0, minlength=N) + np.bincount(b1, minlength=N)
         zbw = np.bincount(body, weights=zw, minlength=N).astype(np.int64)
         zbf = np.bincount(body, weights=zf, minlength=N).astype(np.int64)
 

@@ -321,7 +321,7 @@ def pairs_within_cells(points, rmax, box=(0.0, 0.0), periodic=(False, False)):
 
     Returns
     -------
-    pairs : (K, 2) int64, ``i < j`` original indices, sorted
+    pairs : (K, 2) int64, ``i < j`` original indices (in no particular order)
     dist : (K,) float64
     """
     cl = build_cells(points, rmax, box, periodic, cells_per_rmax=1)
@@ -341,6 +341,7 @@ def pairs_within_cells(points, rmax, box=(0.0, 0.0), periodic=(False, False)):
            nchunks, True, base, I, J, D)
     a = order[I]
     b = order[J]
-    pairs = np.stack([np.minimum(a, b), np.maximum(a, b)], axis=1)
-    srt = np.lexsort((pairs[:, 1], pairs[:, 0]))
-    return pairs[srt], D[srt]
+    pairs = np.empty((K, 2), dtype=np.int64)
+    np.minimum(a, b, out=pairs[:, 0])
+    np.maximum(a, b, out=pairs[:, 1])
+    return pairs, D
