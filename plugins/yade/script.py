@@ -216,7 +216,7 @@ def rain():
         NEXT[0] += 1
 
 
-O.engines = O.engines + [PyRunner(command="rain()", iterPeriod=1)]
+O.engines = O.engines + [PyRunner(command="rain()", iterPeriod=P["rain_every"])]
 rain()
 '''
 
@@ -356,6 +356,7 @@ def build_script(scene, settings: DEMSettings | None = None) -> tuple[str, dict]
         "n_spheres": int(sum(sp.count * sp.n_spheres for sp in species)),
         "energy_blowup": settings.energy_blowup * plan.energy_bound,
         "z_lost": -2 * rb * L, "bounds": bounds,
+        "rain_every": None if plan.rain_interval is None else max(1, int(plan.rain_interval / dt / 4)),
     }
     only_spheres = all(sp.is_sphere for sp in species)
     parts = [_HEAD.format(scene=repr(scene).replace("\n", " "))]
