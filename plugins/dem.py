@@ -149,6 +149,8 @@ def species_plan(scene, settings: DEMSettings | None = None):
         How size distributions were discretised (recorded in the metadata).
     """
     settings = settings or DEMSettings()
+    if scene.count < 1:
+        raise EngineError("the scene has no bodies (count = 0): nothing to settle")
     seed = settings.engine_seed(scene)
     counts = _largest_remainder(scene.count, scene.fractions)
     species: list[Species] = []

@@ -379,12 +379,3 @@ def test_mass_property_estimates_of_the_programs_are_measured():
         assert summed["mass_rel_diff"] == pytest.approx(0.2630, abs=2e-3)   # overlaps counted twice
         grid = yade_clump(t, discretization=30, n_orientations=4)
         assert abs(grid["mass_rel_diff"]) < 2e-2
-
-
-def test_sdbd_engine_has_the_same_interface(tmp_path):
-    sc = scene_for("rod:2", "periodic", 40)
-    p = plugins.deposit_with_engine("sdbd", sc, workdir=tmp_path)
-    assert p.engine == "sdbd" and p.n_bodies == 40
-    assert json.loads((tmp_path / "run.json").read_text())["status"] == "settled"
-    again = plugins.get_engine("sdbd").read(tmp_path, sc)
-    assert np.array_equal(again.sphere_centers, p.sphere_centers)

@@ -1,4 +1,5 @@
 """Engine interface, settings, shared DEM formulas and deck/script generation (no program runs)."""
+import json
 import math
 import types
 
@@ -322,3 +323,17 @@ def test_assemble_packing_detects_overlaps_above_the_bound():
     with pytest.raises(base.BlowUp, match="overlap 0.2 of the smaller radius exceeds the bound 0.05"):
         dem.assemble_packing(sc, s, sp, pts, np.full(2, 0.5 * L), np.arange(2), np.zeros(2), np.zeros(2, int),
                              "test", {})
+
+
+def test_empty_scene_is_refused():
+    with pytest.raises(EngineError, match="no bodies"):
+        build_deck(_scene(n=0))
+
+
+def test_sdbd_engine_has_the_same_interface(tmp_path):
+    sc = _scene("rod:2", 40)
+    p = plugins.deposit_with_engine("sdbd", sc, workdir=tmp_path)
+    assert p.engine == "sdbd" and p.n_bodies == 40
+    assert json.loads((tmp_path / "run.json").read_text())["status"] == "settled"
+    again = plugins.get_engine("sdbd").read(tmp_path, sc)
+    assert np.array_equal(again.sphere_centers, p.sphere_centers)
