@@ -30,9 +30,11 @@ def _cell_index(p, lo, cs, n):
 
 
 @nb.njit(parallel=True, cache=True)
-def _hist(p, ref, ident, use_ident, cell3, start, n, per, wrap_pair, L, lo, cs, offx, offy,
-          offz, rmax, dr, nbins, nchunks):
-    """``p`` sorted by cell; ``ref`` indices into the sorted points."""
+def _hist(p, ref, isref, ident, use_ident, cell3, start, n, per, wrap_pair, L, lo, cs, offx,
+          offy, offz, rmax, dr, nbins, nchunks):
+    """``p`` sorted by cell; ``ref`` indices into the sorted points, ``isref`` their mask.
+
+    A pair of two references is counted once, from its lower index, with weight 2."""
     out = np.zeros((nchunks, nbins), dtype=np.int64)
     nref = ref.shape[0]
     r2max = rmax * rmax
@@ -102,6 +104,8 @@ def _hist(p, ref, ident, use_ident, cell3, start, n, per, wrap_pair, L, lo, cs, 
                         xs = xi - sx
                         ys = yi - sy
                         for j in range(start[c], start[c + 1]):
+                            if isref[j] and j <= i:
+                                continue
                             dx = p[j, 0] - xs
                             dy = p[j, 1] - ys
                             dz = p[j, 2] - zi
@@ -111,13 +115,11 @@ def _hist(p, ref, ident, use_ident, cell3, start, n, per, wrap_pair, L, lo, cs, 
                                 dy -= L[1] * math.floor(dy / L[1] + 0.5)
                             r2 = dx * dx + dy * dy + dz * dz
                             if r2 < r2max:
-                                if j == i:
-                                    continue
                                 if use_ident and ident[j] == ident[i]:
                                     continue
                                 b = int(math.sqrt(r2) / dr)
                                 if b < nbins:
-                                    out[ch, b] += 1
+                                    out[ch, b] += 2 if isref[j] else 1
     return out.sum(axis=0)
 
 
@@ -305,12 +307,14 @@ def pair_histogram(points, ref, edges, box=(0.0, 0.0), periodic=(False, False), 
     rmax = float(edges[-1])
     cl = build_cells(points, rmax, box, periodic, cells_per_rmax)
     ps, order, inv, c3, start, n, per, wrap_pair, L, lo, cs, offs = cl
-    refs = np.sort(inv[np.asarray(ref, dtype=np.int64)])  # sorted by cell: locality
+    refs = np.unique(inv[np.asarray(ref, dtype=np.int64)])  # sorted by cell: locality
+    isref = np.zeros(ps.shape[0], dtype=np.bool_)
+    isref[refs] = True
     use_ident = ident is not None
     idt = np.ascontiguousarray(np.asarray(ident)[order] if use_ident else np.zeros(1),
                                dtype=np.int64)
     nchunks = max(1, min(8 * nb.get_num_threads(), refs.size))
-    h = _hist(ps, refs, idt, use_ident, c3, start, n, per, wrap_pair, L, lo, cs, offs[0],
+    h = _hist(ps, refs, isref, idt, use_ident, c3, start, n, per, wrap_pair, L, lo, cs, offs[0],
               offs[1], offs[2], rmax, dr, nbins, nchunks)
     return h.astype(np.float64)
 
