@@ -45,13 +45,15 @@ def main(argv=None):
 
     def step(name, fn):
         t = time.perf_counter()
+        c = time.process_time()
         out = fn()
-        rows.append((name, time.perf_counter() - t, peak_rss_mb()))
+        rows.append((name, time.perf_counter() - t, time.process_time() - c, peak_rss_mb()))
         return out
 
     bed = step("build bed", lambda: jittered_fcc_bed(tuple(args.cells), spacing=1.0,
                                                       jitter=0.005, seed=0))
     t_all = time.perf_counter()
+    c_all = time.process_time()
     pf = step("packing fraction (bulk, blocks)", lambda: PackingFraction(margin=3).compute(bed))
     prof = step("profile phi(z), 0.05 d bins", lambda: PhiProfile(margin=3).compute(bed))
     co = step("coordination", lambda: Coordination(contact_tol=args.contact_tol,
@@ -64,14 +66,20 @@ def main(argv=None):
                                                           max_reference=args.max_reference)
               .compute(bed))
     total = time.perf_counter() - t_all
+    cpu = time.process_time() - c_all
 
-    print(f"machine: {platform.machine()} {platform.processor() or ''} "
-          f"python {platform.python_version()}, N = {bed.n_spheres} spheres")
+    import numba
+    import os
+
+    print(f"machine: {platform.machine()}, {os.cpu_count()} cpus, numba threads "
+          f"{numba.get_num_threads()}, python {platform.python_version()}, "
+          f"load average {os.getloadavg()[0]:.1f}, N = {bed.n_spheres} spheres")
     w = max(len(r[0]) for r in rows)
-    print(f"{'metric'.ljust(w)}  {'seconds':>8}  {'peak RSS MB':>11}")
-    for name, sec, mb in rows:
-        print(f"{name.ljust(w)}  {sec:8.2f}  {mb:11.0f}")
-    print(f"{'all metrics (without build)'.ljust(w)}  {total:8.2f}  {peak_rss_mb():11.0f}")
+    print(f"{'metric'.ljust(w)}  {'wall s':>8}  {'cpu s':>8}  {'peak RSS MB':>11}")
+    for name, sec, cs, mb in rows:
+        print(f"{name.ljust(w)}  {sec:8.2f}  {cs:8.2f}  {mb:11.0f}")
+    print(f"{'all metrics (without build)'.ljust(w)}  {total:8.2f}  {cpu:8.2f}  "
+          f"{peak_rss_mb():11.0f}")
     print(f"phi_bulk = {pf.phi:.5f} ± {pf.phi_err:.1e}, z_sphere = {co.z_sphere:.3f} ± "
           f"{co.z_sphere_err:.1e} (tol {co.contact_tol:g}), profile bins = {prof.phi.size}, "
           f"g(r) references = {g.n_reference}, body g(r) references = {gb.n_reference}")
