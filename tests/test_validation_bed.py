@@ -105,3 +105,9 @@ def test_body_axis_from_spheres_and_quaternion():
     b = Bed(c, np.full(5, 0.5), [0, 0, 0, 1, 1], box=(10, 10), periodic=(True, True), body_quat=q)
     ax = b.body_axis(body_frame_axis=[0, 0, 1])
     np.testing.assert_allclose(ax, [[0, -1, 0], [0, 0, 1]], atol=1e-12)
+
+
+def test_rough_floor_raises_the_floor_height():
+    fc = np.array([[0.5, 0.5, 0.5], [1.5, 0.5, 0.5], [5.0, 5.0, 6.0]])  # two floor, one obstacle
+    b = _bed(fixed_centers=fc, fixed_radii=np.full(3, 0.5))
+    assert b.floor_height == 1.0

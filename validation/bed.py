@@ -320,11 +320,16 @@ class Bed:
 
     @property
     def floor_height(self):
-        """Height of the highest upward-facing horizontal wall, or the lowest sphere bottom."""
+        """Height of the floor: the highest upward-facing horizontal wall (or, without one, the
+        lowest sphere bottom), raised to the top of a rough floor: fixed boundary spheres
+        whose bottom is within one diameter of that height count as floor roughness."""
         fl = [w[3] for w in self._w if abs(w[2] - 1.0) < 1e-12]
-        if fl:
-            return float(max(fl))
-        return float((self._c[:, 2] - self._r).min())
+        h = float(max(fl)) if fl else float((self._c[:, 2] - self._r).min())
+        if self._fr.size:
+            rough = self._fc[:, 2] - self._fr <= h + 2.0 * self._fr
+            if rough.any():
+                h = max(h, float((self._fc[rough, 2] + self._fr[rough]).max()))
+        return h
 
     @property
     def wrapped_centers(self):
