@@ -157,3 +157,15 @@ def test_report_is_written(tiny):
 def test_python_m_validation_report_dispatch(tiny):
     from validation.cli import main as vmain
     assert vmain(["report", "--suite", "tiny", "--out", str(tiny), "--list"]) == 0
+
+
+def test_hanging_task_times_out_and_is_recorded(tmp_path):
+    pytest.importorskip("distributed")
+    hang = {"id": "test/hang", "engine": "test-sleep", "scene": {}, "params": {"sleep": 600}, "timeout": 1}
+    after = _failing_task()                      # fails at once (no JIT): keeps the test short
+    v = software_versions()
+    t0 = __import__("time").time()
+    results, _ = run_suite([hang, after], tmp_path, v, scheduler="local", n_workers=1, progress=False, grace=3.0)
+    assert __import__("time").time() - t0 < 120
+    assert results[0]["status"] == "timeout" and "restarted" in results[0]["error"]
+    assert results[1]["status"] == "failed"      # the restarted worker went on with the next task

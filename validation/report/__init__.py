@@ -46,6 +46,8 @@ def _parser():
                    help="compare SDBD metrics statistically (3σ) instead of exactly")
     p.add_argument("--only-common", action="store_true",
                    help="with --compare: ignore reference tasks missing from this run")
+    p.add_argument("--cache", metavar="DIR", default=None,
+                   help="result cache directory (default <out>/cache; suites may share one)")
     p.add_argument("--retry-failed", action="store_true", help="rerun cached failed runs too")
     p.add_argument("--select", action="append", default=[],
                    help="run only tasks whose id contains this text (repeatable)")
@@ -76,6 +78,8 @@ def _command(args):
         parts.append(f"--scheduler {args.scheduler}")
     for s in args.select:
         parts.append(f"--select {s}")
+    if args.cache:
+        parts.append(f"--cache {args.cache}")
     return " ".join(parts)
 
 
@@ -132,9 +136,10 @@ def main(argv=None):
     versions = software_versions()
     print(f"suite {args.suite}: {len(tasks)} tasks -> {out} (scheduler {args.scheduler})", file=sys.stderr)
     results, stats = run_suite(tasks, out, versions, scheduler=args.scheduler, n_workers=args.workers,
-                               retry_failed=args.retry_failed)
+                               retry_failed=args.retry_failed, cache_dir=args.cache)
     stats["total_seconds"] = time.time() - t0
     summary = build_summary(results, args.suite, _command(args), versions, stats)
+    summary["cache_dir"] = str(args.cache or (out / "cache"))
     (out / "summary.json").write_text(json.dumps(summary, indent=1, sort_keys=False) + "\n")
     gi = out / ".gitignore"
     if not gi.exists():

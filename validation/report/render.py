@@ -136,12 +136,17 @@ def _errtime_figure(out, name, rs, stiff):
             if r is ref:
                 continue
             dev = abs(_v(r, "phi_bulk") - _v(ref, "phi_bulk"))
-            ax.loglog([r["wall_time"]], [max(dev, 1e-5)], "^", color=ENGINE_COLORS[eng], mfc="none")
+            se = math.hypot(_e(r, "phi_bulk"), _e(ref, "phi_bulk"))
+            ax.errorbar([r["wall_time"]], [max(dev, 1e-5)], yerr=[[min(se, 0.9 * max(dev, 1e-5))], [se]],
+                        fmt="^", color=ENGINE_COLORS[eng], mfc="none", capsize=3)
+            ax.set_xscale("log")
+            ax.set_yscale("log")
             ax.annotate(f"E={r['task']['params']['E']:.0e}", (r["wall_time"], max(dev, 1e-5)), fontsize=6,
                         xytext=(3, -8), textcoords="offset points")
         any_point = True
         ax.loglog([], [], "^", color=ENGINE_COLORS[eng], mfc="none",
-                  label=f"{ENGINE_LABEL[eng]}: |φ(E) − φ(E={ref['task']['params']['E']:.0e})| (stiffness)")
+                  label=f"{ENGINE_LABEL[eng]}: |φ(E) − φ(E={ref['task']['params']['E']:.0e})| (stiffness; "
+                        "bar: combined s.e.)")
     if not any_point:
         plt.close(fig)
         return None
@@ -282,7 +287,7 @@ def write_report(out, results, summary, comparison=None):
         f"({summary['machine'].get('cpus')} cores). Regenerate with:\n")
     add(f"```\n{summary['command']}\n```\n")
     add(f"{tim['n_tasks']} tasks: {tim['n_run']} run now, {tim['n_cached']} reused from the cache "
-        f"(`{summary['command'].split('--out ')[-1].split()[0]}/cache/`, keyed by task and software version); "
+        f"(`{summary.get('cache_dir', 'cache/')}`, keyed by task and software version); "
         f"scheduler {tim['scheduler']}; run phase {tim.get('run_seconds', 0):.0f} s. "
         f"Statuses: " + ", ".join(f"{k} {v}" for k, v in sorted(summary["status_counts"].items())) + ".\n")
     bad = [r for r in results if r["status"] not in ("ok", "refused") or
@@ -351,8 +356,8 @@ def write_report(out, results, summary, comparison=None):
 
     # ------------------------------------------------------------------ 2. error vs time
     add("## 2. Error of φ_bulk against run time\n")
-    add("SDBD: statistical standard error of φ_bulk for beds of increasing size on the same base (labels: "
-        "number of bodies) against the wall time of the deposition (one core, numba JIT excluded). DEM: "
+    add("SDBD: statistical standard error of φ_bulk for beds of increasing size (labels: number of bodies; "
+        "the base grows as √N so every bed has the same height) against the wall time of the deposition (one core, numba JIT excluded). DEM: "
         "statistical standard error of each run, and the stiffness error |φ(E) − φ(E_max)| of the runs of the "
         "stiffness series (triangles) against their wall time. The seed repeats at N = 10⁴ test the quoted "
         "errors: the spread of φ over seeds should match the quoted standard error.\n")
@@ -454,14 +459,20 @@ def write_report(out, results, summary, comparison=None):
         for r in ex:
             ch = r.get("checks", {})
             nums = []
-            if _v(r, "phi_bulk") is not None:
+            want = r["task"].get("checks") or {}
+            if _v(r, "phi_bulk") is not None and "phi_bulk" in want:
                 nums.append(f"φ_bulk {_fmt(_v(r, 'phi_bulk'), _e(r, 'phi_bulk'))}")
-            if _v(r, "z_sphere") is not None:
+            if _v(r, "z_sphere") is not None and "z_sphere" in want:
                 nums.append(f"Z {_fmt(_v(r, 'z_sphere'), _e(r, 'z_sphere'), 3)}")
             ver = r.get("verify") or {}
             if "max_overlap" in ver:
                 nums.append(f"max overlap {ver['max_overlap']:.1e} r, unstable {ver['n_unstable']}, "
                             f"marginal {ver.get('n_marginal')}, few supports {ver.get('n_few_supports')}")
+                if ver.get("unstable_ids"):
+                    nums.append(f"unstable bodies {ver['unstable_ids']}")
+            for note in r.get("notes") or []:
+                if note.startswith("not measured"):
+                    nums.append(note)
             c = (r.get("run") or {}).get("counters", {})
             if c:
                 nums.append(f"guard hits {c.get('guard_hits')}, redrops {c.get('redrops')}, "
@@ -475,18 +486,25 @@ def write_report(out, results, summary, comparison=None):
                 f"{'PASS' if r.get('passed') and r['status'] == 'ok' else 'FAIL'} |")
         add("")
     # SDBD scene invariants (every SDBD bed is checked)
-    chk_rows = [r for r in results if r["task"]["engine"] == "sdbd" and (r.get("verify") or {}).get("method")
+    chk_rows = [r for r in results if r["task"]["engine"] == "sdbd" and "max_overlap" in (r.get("verify") or {})
                 and r["task"].get("group") != "extreme"]
     if chk_rows:
-        add("### Independent check of every verified SDBD bed\n")
-        add("| task | result | max overlap (r) | unstable | marginal | few supports | check time |")
-        add("|---|---|---|---|---|---|---|")
+        add("### Independent check of the SDBD scene beds\n")
+        add("`sdbd.verify.check_packing` on every SDBD scene bed (the bed-size series and seed repeats are "
+            "not checked, to save time). 'few supports': bodies held by fewer than three sphere pivots and no "
+            "wall (hanging or collinear states, legitimate but counted); 'unstable': bodies for which the "
+            "independent test finds a motion that lowers the centre of mass (a disagreement between the "
+            "engine and the checker, to be investigated).\n")
+        add("| task | result | max overlap (r) | unstable | marginal | few supports | check time | unstable bodies: motion |")
+        add("|---|---|---|---|---|---|---|---|")
         for r in chk_rows:
             v = r["verify"]
             mo = v.get("max_overlap")
             add(f"| {r['id']} | {'ok' if v.get('ok') else 'FAIL'} | {'–' if mo is None else f'{mo:.1e}'} | "
                 f"{v.get('n_unstable', '–')} | {v.get('n_marginal', '–')} | {v.get('n_few_supports', '–')} | "
-                f"{_t(v.get('seconds'))} |")
+                f"{_t(v.get('seconds'))} | "
+                + "; ".join(f"{i}: {m}" for i, m in zip(v.get("unstable_ids") or [], v.get("unstable_motions") or []))
+                .replace("|", "/")[:300] + " |")
         add("")
 
     # ------------------------------------------------------------------ 5/6
@@ -513,6 +531,14 @@ def write_report(out, results, summary, comparison=None):
             add(f"| {r['id']} | {r['status']} | {msg} |")
         add("")
     (out / "report.md").write_text("\n".join(L) + "\n")
+
+
+def _verdict(d, sign=-1):
+    """Prediction ``sign · diff > 0``, judged by its significance."""
+    diff, se, z = d
+    if sign * diff <= 0:
+        return "not confirmed (opposite sign)" if abs(z) >= 2 else "not confirmed (no significant difference)"
+    return "confirmed (≥ 2σ)" if abs(z) >= 2 else "same sign as predicted, below 2σ: not significant here"
 
 
 def _limit_section(main, matched, dem):
@@ -557,7 +583,7 @@ def _limit_section(main, matched, dem):
                 d = _diff(ref, r, "S_vertical")
                 parts.append(f"{sc}: SDBD {_fmt(_v(ref, 'S_vertical'), _e(ref, 'S_vertical'), 3)}, "
                              f"{ENGINE_LABEL[e]} {_fmt(_v(r, 'S_vertical'), _e(r, 'S_vertical'), 3)} "
-                             f"(Δ {_fmt_diff(d, 3)}, {'confirmed' if d[0] < 0 else 'not confirmed'})")
+                             f"(Δ {_fmt_diff(d, 3)}, {_verdict(d)})")
         L.append("; ".join(parts) + ".\n")
     zs = [(sc, e, r) for (sc, e), r in dem.items() if _ok(r) and sc.startswith("sphere")]
     if zs:

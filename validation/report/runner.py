@@ -9,7 +9,7 @@
   processes=True)``; an address (``tcp://host:8786``) connects to a running cluster (the cache
   directory must then be on a file system the workers share); ``"none"`` runs in this process.
 * Timeouts: DEM runs are killed by the plugin after ``task["timeout"]`` s.  In addition a task
-  that has been *running* (not queued) longer than ``timeout * 1.25 + 120`` s is recorded as
+  that has been *running* (not queued) longer than ``timeout * 1.25 + grace`` s (grace 120 s) is recorded as
   ``timeout`` and its worker restarted (an SDBD kernel cannot be interrupted in-process).
   Worker crashes are recorded as ``error``.  Nothing is dropped: every task of the suite has a
   result.
@@ -57,12 +57,14 @@ class _Progress:
 
 
 def run_suite(tasks, out_dir, versions, scheduler=None, n_workers=2, retry_failed=False,
-              workdir_root=None, progress=True, order_longest_first=True):
-    """Run ``tasks`` and return their results (same order as ``tasks``) and run statistics."""
+              workdir_root=None, progress=True, order_longest_first=True, cache_dir=None, grace=120.0):
+    """Run ``tasks`` and return their results (same order as ``tasks``) and run statistics.
+
+    ``cache_dir`` defaults to ``<out_dir>/cache``; suites may share one (``--cache``)."""
     out_dir = Path(out_dir)
-    cache = out_dir / "cache"
+    cache = Path(cache_dir) if cache_dir else out_dir / "cache"
     cache.mkdir(parents=True, exist_ok=True)
-    workdir_root = str(workdir_root or (out_dir / "cache" / "work"))
+    workdir_root = str(workdir_root or (cache / "work"))
     keys = [task_key(t, versions) for t in tasks]
     results = [None] * len(tasks)
     prog = _Progress(len(tasks)) if progress else (lambda res, cached=False: None)
@@ -86,7 +88,7 @@ def run_suite(tasks, out_dir, versions, scheduler=None, n_workers=2, retry_faile
             prog(r)
     elif todo:
         _run_dask(tasks, keys, todo, results, cache, versions, scheduler, n_workers, workdir_root, prog,
-                  order_longest_first)
+                  order_longest_first, grace)
     stats["run_seconds"] = time.time() - t0
     return results, stats
 
@@ -104,7 +106,7 @@ def _cost(t):
 
 
 def _run_dask(tasks, keys, todo, results, cache, versions, scheduler, n_workers, workdir_root, prog,
-              order_longest_first):
+              order_longest_first, grace):
     from distributed import Client, LocalCluster
 
     cluster = None
@@ -141,7 +143,7 @@ def _run_dask(tasks, keys, todo, results, cache, versions, scheduler, n_workers,
                         info = json.loads(running.read_text())
                     except (OSError, ValueError):
                         continue
-                    limit = float(tasks[i].get("timeout") or 3600) * 1.25 + 120.0
+                    limit = float(tasks[i].get("timeout") or 3600) * 1.25 + grace
                     if time.time() - info["start"] > limit:
                         r = _placeholder(tasks[i], keys[i], "timeout",
                                          f"still running after {limit:.0f} s (task timeout "

@@ -47,6 +47,12 @@ def _recipe(scene_name, count, base, seed=SEED, container=None, **extra):
     return r
 
 
+def _size_base(scene_name, count):
+    """Base of a bed-size series: the base grows as sqrt(N), so every bed has the height of the
+    10⁴-body bed (the bulk region keeps its margins and grows in proportion to N)."""
+    return round(SCENES[scene_name][1] * (count / 10_000) ** 0.5, 2)
+
+
 def _sdbd(scene_name, count, base=None, group="scene", tag=None, seed=SEED, **kw):
     base = base or SCENES[scene_name][1]
     tid = f"sdbd/{scene_name}/n{count}" + (f"-L{base:g}" if tag is None and base != SCENES[scene_name][1] else "") \
@@ -133,15 +139,17 @@ def _extremes(full: bool):
 
     # size ratio 1:50: spheres of diameter 0.1 and 5 (a few large ones, ~10 in quick, ~30 in
     # full, among many small ones: equal solid volume would need 125 000 small per large)
-    n_small = 300_000 if full else 30_000
+    # (the kernels' search grid is sized by the largest sphere, so the cost of this case grows
+    # about quadratically with the number of small spheres per column: sizes are chosen to finish)
+    n_small = 100_000 if full else 5_000
     base = 12.0 if full else 6.0
-    frac = 1e-4 if full else 3e-4
+    frac = 1e-4 if full else 1e-3
     rec = {"components": [{"shape": "sphere", "diameter": 0.1, "fraction": 1.0 - frac},
                           {"shape": "sphere", "diameter": 5.0, "fraction": frac}],
            "count": n_small, "base": [base, base], "container": "periodic", "seed": SEED}
     add({"id": f"sdbd/extreme/ratio1:50/n{n_small}", "engine": "sdbd", "scene_name": "extreme",
          "scene": rec, "measure": {"rdf": False, "profile": True, "verify": True},
-         "params": {"count": n_small}, "timeout": 3600}, "size ratio 1:50",
+         "params": {"count": n_small}, "timeout": 4 * 3600 if full else 600}, "size ratio 1:50",
         {"verify": True, "counters": True})
     # rods of aspect ratio 50 (50 touching spheres)
     n_rod = 2000 if full else 200
@@ -183,7 +191,7 @@ def quick():
         tasks.append(_sdbd(name, 10_000))
     for name in ("sphere-mono", "rod-3"):
         for n in (1000, 3000, 30_000):
-            tasks.append(_sdbd(name, n, group="size", verify=False))
+            tasks.append(_sdbd(name, n, base=_size_base(name, n), group="size", verify=False))
         for s in (2, 3):
             tasks.append(_sdbd(name, 10_000, group="size", seed=s, verify=False))
     # DEM: a few hundred bodies on a 6 d periodic base, both engines, with SDBD on the same base
@@ -221,9 +229,8 @@ def full():
     tasks = []
     for name in SCENES:
         for n in (1000, 3000, 10_000, 30_000, 100_000):
-            base = SCENES[name][1] * (1.0 if n <= 10_000 else (n / 10_000) ** 0.5 / 1.5)
-            tasks.append(_sdbd(name, n, base=None if n <= 10_000 else round(base, 1),
-                               group="scene" if n == 10_000 else "size", verify=n <= 30_000))
+            tasks.append(_sdbd(name, n, base=_size_base(name, n), group="scene" if n == 10_000 else "size",
+                               verify=n <= 30_000))
         for s in (2, 3, 4):
             tasks.append(_sdbd(name, 10_000, group="size", seed=s, verify=False))
     # DEM: every scene at the largest size a few-hour budget allows on 2 cores (cost ∝ spheres ×

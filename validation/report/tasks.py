@@ -226,7 +226,10 @@ def _verify(packing, opts: dict) -> dict:
         rep = check_packing(packing)
         s = rep.summary()
         out["verify"] = {k: s[k] for k in ("ok", "max_overlap", "n_overlaps", "n_unstable", "n_marginal",
-                                           "n_few_supports", "n_walls_only", "n_bad_recorded", "n_contacts")}
+                                           "n_few_supports", "n_walls_only", "n_bad_recorded", "n_contacts",
+                                           "unstable_ids", "unstable_motions")}
+        out["verify"]["unstable_ids"] = out["verify"]["unstable_ids"][:5]
+        out["verify"]["unstable_motions"] = out["verify"]["unstable_motions"][:5]
         out["verify"]["seconds"] = time.perf_counter() - t0
         out["verify"]["method"] = "sdbd.verify.check_packing"
     elif packing.engine == "sdbd":
@@ -371,6 +374,9 @@ def _execute(spec: dict, res: dict, workdir_root: str | None):
     import tempfile
 
     engine = spec["engine"]
+    if engine == "test-sleep":  # harness self-test only: a task that hangs (see tests/test_report.py)
+        time.sleep(float(spec["params"]["sleep"]))
+        raise RuntimeError("test-sleep task woke up")
     scene = build_scene(spec["scene"])
     res["info"]["scene"] = repr(scene)
     if engine == "sdbd":
@@ -392,8 +398,20 @@ def _execute(spec: dict, res: dict, workdir_root: str | None):
     wall = time.perf_counter() - t0
     res["run"].update(_run_info(packing, wall))
     opts = spec.get("measure", {})
+    t2 = time.perf_counter()
+    res["verify"] = _verify(packing, opts).get("verify", {})
+    res["verify_time"] = time.perf_counter() - t2
     t1 = time.perf_counter()
-    m, notes = _measure(packing, opts)
+    try:
+        m, notes = _measure(packing, opts)
+    except ValueError as exc:
+        if spec.get("group") != "extreme":
+            raise
+        # an extreme bed too thin for a bulk region: its invariants are still checked
+        res["notes"].append(f"not measured: {exc}")
+        res["status"] = "ok"
+        res["measure_time"] = time.perf_counter() - t1
+        return
     res["notes"] += notes
     for k in METRICS:
         if k in m.values:
@@ -413,7 +431,4 @@ def _execute(spec: dict, res: dict, workdir_root: str | None):
         except ValueError as exc:
             res["notes"].append(f"phi(z) not measured: {exc}")
     res["measure_time"] = time.perf_counter() - t1
-    t2 = time.perf_counter()
-    res["verify"] = _verify(packing, opts).get("verify", {})
-    res["verify_time"] = time.perf_counter() - t2
     res["status"] = "ok"
