@@ -32,11 +32,24 @@ def _kernels():
     return grid, loop, motion
 
 
+def _sphere_fast_path(scene: Scene) -> bool:
+    """True when :func:`sdbd._kernels.spheres.run_spheres` applies: every body is one sphere
+    centred at its body origin and every wall is a horizontal floor (normal ``+e_z``)."""
+    for c in scene.components:
+        t = c.template
+        if t.n_spheres != 1 or np.any(t.centers != 0.0):
+            return False
+    w = scene.wall_array()
+    return bool(np.all((w[:, 0] == 0.0) & (w[:, 1] == 0.0) & (w[:, 2] == 1.0)))
+
+
 class _State:
     """The flat, fixed-capacity buffers of one run, grown on demand between kernel calls."""
 
-    def __init__(self, scene: Scene):
+    def __init__(self, scene: Scene, fast: bool | None = None):
         comps = scene.components
+        #: the single-sphere fast path (``run_spheres``) with its lean per-body storage
+        self.fast = _sphere_fast_path(scene) if fast is None else bool(fast)
         self.templates = [c.template for c in comps]
         tpl_pts = np.concatenate([t.centers for t in self.templates])
         tpl_rad = np.concatenate([t.radii for t in self.templates])
@@ -72,9 +85,11 @@ class _State:
         x0, hx, nx = axis(lx, per[0], fc[:, 0])
         y0, hy, ny = axis(ly, per[1], fc[:, 1])
         z0 = min(0.0, float(fc[:, 2].min()) if len(fc) else 0.0) - 2 * h
-        # a first guess of the bed height; the grid grows upward when needed
+        # a first guess of the bed height; the grid grows upward when needed (spheres: the
+        # packing fraction is ~0.58, so 0.5 is a safe guess that keeps the grid small)
         volume = scene.count * scene.mean_body_volume()
-        height = volume / (0.3 * lx * ly) + 4 * h + (float(fc[:, 2].max()) - z0 if len(fc) else 0.0)
+        phi_guess = 0.5 if self.fast else 0.3
+        height = volume / (phi_guess * lx * ly) + 4 * h + (float(fc[:, 2].max()) - z0 if len(fc) else 0.0)
         nz = max(4, int(math.ceil((height - z0) / h)))
         self.gi = np.array([nx, ny, nz, int(per[0]), int(per[1])], dtype=np.int64)
         self.gf = np.array([x0, y0, z0, hx, hy, h, lx, ly, 0.0], dtype=float)
@@ -88,18 +103,32 @@ class _State:
         self.nxt = np.full(cap, -1, dtype=np.int32)
         self.nfix = np.array([n_fixed], dtype=np.int64)
         n = scene.count
-        self.body_tpl = np.zeros(n, dtype=np.int32)
-        self.body_scale = np.zeros(n)
-        self.body_com = np.zeros((n, 3))
-        self.body_quat = np.zeros((n, 4))
-        self.body_off = np.zeros(n + 1, dtype=np.int64)
-        self.contact_off = np.zeros(n + 1, dtype=np.int64)
-        ccap = max(64, int(n * 3.5) + 64)
-        self.contact_sph = np.zeros(ccap, dtype=np.int32)
-        self.contact_other = np.zeros(ccap, dtype=np.int32)
-        self.cand_idx = np.zeros(4096, dtype=np.int64)
-        self.cand_sx = np.zeros(4096)
-        self.cand_sy = np.zeros(4096)
+        if self.fast:
+            # a sphere is its own body: centre of mass = sphere centre, orientation = identity,
+            # body offsets = 0..n; the template index and scale only when they vary
+            vary_tpl = len(comps) > 1
+            vary_scale = any(c.size.code != 0 for c in comps)
+            self.body_tpl = np.zeros(n if vary_tpl else 0, dtype=np.int32)
+            self.body_scale = np.zeros(n if vary_scale else 0)
+            self.contact_off = np.zeros(n + 1, dtype=np.int32)
+            ccap = max(64, int(n * 3.1) + 64)
+            self.contact_sph = np.zeros(0, dtype=np.int32)
+            self.contact_other = np.zeros(ccap, dtype=np.int32)
+            self.body_com = self.body_quat = self.body_off = None
+            self.cand_idx = self.cand_sx = self.cand_sy = None
+        else:
+            self.body_tpl = np.zeros(n, dtype=np.int32)
+            self.body_scale = np.zeros(n)
+            self.body_com = np.zeros((n, 3))
+            self.body_quat = np.zeros((n, 4))
+            self.body_off = np.zeros(n + 1, dtype=np.int64)
+            self.contact_off = np.zeros(n + 1, dtype=np.int64)
+            ccap = max(64, int(n * 3.5) + 64)
+            self.contact_sph = np.zeros(ccap, dtype=np.int32)
+            self.contact_other = np.zeros(ccap, dtype=np.int32)
+            self.cand_idx = np.zeros(4096, dtype=np.int64)
+            self.cand_sx = np.zeros(4096)
+            self.cand_sy = np.zeros(4096)
         self.n_fixed0 = n_fixed
         grid, _, motion = _kernels()
         self.counters = np.zeros(motion.N_COUNTERS, dtype=np.int64)
@@ -125,7 +154,7 @@ class _State:
 
     def grow_grid(self):
         nx, ny, nz = self.gi[:3]
-        extra = max(int(nz), 4)
+        extra = max(int(nz) // 4, 4) if self.fast else max(int(nz), 4)
         self.head = np.concatenate([self.head, np.full(nx * ny * extra, -1, dtype=np.int32)])
         self.gi[2] = nz + extra
 
@@ -137,7 +166,10 @@ class _State:
         self.nxt = np.concatenate([self.nxt, np.full(new - cap, -1, dtype=np.int32)])
 
     def grow_contacts(self):
-        n = len(self.contact_sph)
+        n = len(self.contact_other)
+        if self.fast:
+            self.contact_other = np.concatenate([self.contact_other, np.zeros(n // 4 + 64, dtype=np.int32)])
+            return
         self.contact_sph = np.concatenate([self.contact_sph, np.zeros(n, dtype=np.int32)])
         self.contact_other = np.concatenate([self.contact_other, np.zeros(n, dtype=np.int32)])
 
@@ -150,7 +182,7 @@ class _State:
     def nbytes(self) -> int:
         return sum(a.nbytes for a in (self.fpos, self.frad, self.nxt, self.head, self.col_top, self.body_tpl,
                                       self.body_scale, self.body_com, self.body_quat, self.body_off, self.contact_off,
-                                      self.contact_sph, self.contact_other))
+                                      self.contact_sph, self.contact_other) if a is not None)
 
 
 def engine_state_bytes(state: "_State") -> int:
@@ -160,17 +192,26 @@ def engine_state_bytes(state: "_State") -> int:
 
 def _run_kernel(scene: Scene, state: _State, progress: Callable[[int, int], None] | None, chunk: int):
     _, loop, _ = _kernels()
+    if state.fast:
+        from ._kernels import spheres
     k = 0
     n = scene.count
     while k < n:
         k_end = min(n, k + chunk)
-        status, k_next = loop.run(
-            k, k_end, np.uint64(scene.seed), state.iparams, state.fparams, state.tpl_pts, state.tpl_rad,
-            state.tpl_off, state.tpl_cum, state.tpl_size_kind, state.tpl_size_par, state.tpl_bound, state.region,
-            state.walls, state.gi, state.gf, state.head, state.nxt, state.col_top, state.fpos, state.frad,
-            state.nfix, state.body_tpl, state.body_scale, state.body_com, state.body_quat, state.body_off,
-            state.contact_off, state.contact_sph, state.contact_other, state.counters, state.cand_idx,
-            state.cand_sx, state.cand_sy, state.mcap, state.given_xy, state.given_q)
+        if state.fast:
+            status, k_next = spheres.run_spheres(
+                k, k_end, np.uint64(scene.seed), state.iparams, state.fparams, state.tpl_rad, state.tpl_cum,
+                state.tpl_size_kind, state.tpl_size_par, state.tpl_bound, state.region, state.walls, state.gi,
+                state.gf, state.head, state.nxt, state.col_top, state.fpos, state.frad, state.nfix, state.body_tpl,
+                state.body_scale, state.contact_off, state.contact_other, state.counters, state.given_xy)
+        else:
+            status, k_next = loop.run(
+                k, k_end, np.uint64(scene.seed), state.iparams, state.fparams, state.tpl_pts, state.tpl_rad,
+                state.tpl_off, state.tpl_cum, state.tpl_size_kind, state.tpl_size_par, state.tpl_bound, state.region,
+                state.walls, state.gi, state.gf, state.head, state.nxt, state.col_top, state.fpos, state.frad,
+                state.nfix, state.body_tpl, state.body_scale, state.body_com, state.body_quat, state.body_off,
+                state.contact_off, state.contact_sph, state.contact_other, state.counters, state.cand_idx,
+                state.cand_sx, state.cand_sy, state.mcap, state.given_xy, state.given_q)
         k = int(k_next)
         if status == loop.ST_OK:
             if progress is not None:
@@ -199,7 +240,7 @@ def _run_kernel(scene: Scene, state: _State, progress: Callable[[int, int], None
 
 
 def deposit(scene: Scene, *, progress: Callable[[int, int], None] | None = None, chunk: int = 20000,
-            drop_xy=None, drop_orientations=None) -> Packing:
+            drop_xy=None, drop_orientations=None, fast_path: bool | None = None) -> Packing:
     """Deposit ``scene.count`` bodies by steepest descent ballistic deposition.
 
     Parameters
@@ -216,6 +257,11 @@ def deposit(scene: Scene, *, progress: Callable[[int, int], None] | None = None,
         (NaN rows: drawn as usual). Used for scenes with known answers.
     drop_orientations : (n, 4) array_like, optional
         Prescribed orientation quaternions ``(w, x, y, z)`` (normalised here; NaN rows: drawn).
+    fast_path : bool, optional
+        Use the single-sphere kernel (``None``, the default: whenever the scene allows it, i.e.
+        every body is one sphere and every wall is a horizontal floor). It gives the same sphere
+        centres, radii and contacts bit for bit as the general kernel (``False``), faster and in
+        less memory; a sphere's orientation is then reported as the identity.
 
     Returns
     -------
@@ -234,8 +280,10 @@ def deposit(scene: Scene, *, progress: Callable[[int, int], None] | None = None,
         if np.any(norm[ok] == 0):
             raise ValueError("drop_orientations contains a zero quaternion")
         given_q[ok] /= norm[ok, None]
+    if fast_path and not _sphere_fast_path(scene):
+        raise ValueError("fast_path=True needs single-sphere bodies and horizontal floors only")
     t0 = time.perf_counter()
-    state = _State(scene)
+    state = _State(scene, None if fast_path is None else bool(fast_path))
     state.given_xy, state.given_q = given_xy, given_q
     t_setup = time.perf_counter() - t0
     t1 = time.perf_counter()
@@ -260,6 +308,8 @@ def _to_packing(scene: Scene, state: _State, t_setup: float, t_run: float) -> Pa
     f0 = state.n_fixed0
     nf = int(state.nfix[0])
     n = scene.count
+    if state.fast:
+        return _to_packing_spheres(scene, state, t_setup, t_run)
     pos = state.fpos[f0:nf].copy()
     rad = state.frad[f0:nf].copy()
     counts = np.diff(state.body_off)
@@ -285,4 +335,35 @@ def _to_packing(scene: Scene, state: _State, t_setup: float, t_run: float) -> Pa
                    scene.periodic, state.templates, body_scale=state.body_scale, walls=scene.wall_array(),
                    fixed_centers=scene.fixed_centers, fixed_radii=scene.fixed_radii,
                    contact_offset=state.contact_off, contact_sphere=csph, contact_kind=kind,
+                   contact_index=index, engine="sdbd", meta=meta)
+
+
+def _to_packing_spheres(scene: Scene, state: _State, t_setup: float, t_run: float) -> Packing:
+    """:func:`_to_packing` for the single-sphere kernel's lean state."""
+    _, _, motion = _kernels()
+    f0 = state.n_fixed0
+    nf = int(state.nfix[0])
+    n = scene.count
+    pos = state.fpos[f0:nf].copy()
+    rad = state.frad[f0:nf].copy()
+    body = np.arange(n, dtype=np.int64)
+    body_tpl = state.body_tpl.astype(np.int64) if len(state.body_tpl) else np.zeros(n, dtype=np.int64)
+    body_scale = state.body_scale.copy() if len(state.body_scale) else np.ones(n)
+    quat = np.zeros((n, 4))
+    quat[:, 0] = 1.0
+    coff = state.contact_off.astype(np.int64)
+    nc = int(coff[-1])
+    other = state.contact_other[:nc].astype(np.int64)
+    csph = np.repeat(body, np.diff(coff))
+    kind = np.where(other < 0, CONTACT_WALL, np.where(other < f0, CONTACT_FIXED, CONTACT_SPHERE))
+    index = np.where(other < 0, -1 - other, np.where(other < f0, other, other - f0))
+    counters = {name: int(v) for name, v in zip(motion.COUNTER_NAMES, state.counters)}
+    meta = {
+        "scene": scene.to_dict(), "counters": counters, "run_seconds": t_run, "setup_seconds": t_setup,
+        "engine_bytes": state.nbytes(), "overlap_bound": OVERLAP_BOUND, "kernel": "spheres",
+    }
+    return Packing(pos, rad, body, body_tpl, pos.copy(), quat, scene.base,
+                   scene.periodic, state.templates, body_scale=body_scale, walls=scene.wall_array(),
+                   fixed_centers=scene.fixed_centers, fixed_radii=scene.fixed_radii,
+                   contact_offset=coff, contact_sphere=csph, contact_kind=kind,
                    contact_index=index, engine="sdbd", meta=meta)

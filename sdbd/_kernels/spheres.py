@@ -1,0 +1,815 @@
+"""The deposition loop specialised to single-sphere bodies (the fast path).
+
+:func:`run_spheres` computes exactly what :func:`sdbd._kernels.loop.run` computes for a
+scene whose bodies are all single spheres (template centre at the origin) and whose walls are
+all horizontal floors (normal ``+e_z``): every floating-point operation that decides the packing
+is the same, in the same order, so the two give the same packing bit for bit (the tests
+compare them). What differs is how the work is organised:
+
+* one jitted function with the hot loops written out: the helpers it calls take scalars and
+  tuples only. Passing arrays to a non-inlined numba function costs an atomic NRT
+  incref/decref per array per call; in the generic loop that was ~45 % of the run time.
+* the random stream is a scalar ``uint64`` (no one-element array per body), orientations are
+  not computed (a sphere's orientation means nothing: the draws are still consumed so the
+  stream is the same), nothing is allocated per body or per event.
+* motions that cannot exist with horizontal walls only (kinds 3, 4, 5: their ``build_motion``
+  returns "not ok" without drawing) are not built.
+* the fixed spheres met by a search window are processed while the grid is walked (no
+  candidate buffer), with a cheap exact-safe reject before the closed-form contact angle:
+  a sphere whose distance to the whole circle of the moving centre exceeds the contact
+  distance by more than round-off cannot produce a root.
+* per-body storage is minimal: the body's sphere *is* the body (centre of mass = sphere
+  centre, orientation = identity), so only positions, radii, the grid link and the contacts
+  are kept (``int32`` contact lists and offsets); the template index and scale are stored only
+  when the scene has several templates or a size distribution.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, uint64
+
+from .geometry import (INF, TWO_PI, bottom_angle, cross, height_crossing_angle, pivot_release_angle,
+                       plane_contact_angle, plane_contact_distance, rotate_point, sphere_contact_angle,
+                       sphere_contact_distance)
+from .grid import _axis_range
+from .motion import (C_BOTTOMS, C_CANDIDATES, C_CONTACT_EVENTS, C_EVENTS, C_FLOOR_ONLY, C_FROZEN_GUARD, C_GUARD,
+                     C_HANG_ONE, C_HANG_TWO, C_MAX_EVENTS, C_OVERLAP, C_RANDOM_AXIS, C_REDROPS, C_RELEASES,
+                     C_SECOND_ORDER, C_STICKY, C_TRIAL_STEP, C_WINDOWS)
+from .rng import _GOLDEN, _M1, _M2, _mix
+
+# status codes (the same as loop.ST_*)
+ST_OK = 0
+ST_SPHERES_FULL = 1
+ST_GRID_FULL = 2
+ST_CONTACTS_FULL = 4
+ST_GUARD = 5
+ST_FELL_OUT = 6
+ST_NO_FIT = 7
+ST_TOO_MANY_CONTACTS = 8
+
+GUARD_REDROP, GUARD_FREEZE, GUARD_ERROR = 0, 1, 2
+EV_CONTACT = 1
+EV_RELEASE = 2
+EV_BOTTOM = 3
+_INV53 = 1.0 / 9007199254740992.0
+
+
+# ------------------------------------------------------------------ scalar random stream
+@njit(cache=True, nogil=True)
+def stream_state(seed, body, attempt):
+    """The state of ``rng.stream(seed, body, attempt)`` as a scalar."""
+    z = _mix(uint64(seed) + _GOLDEN)
+    z = _mix(z ^ (uint64(body) * _M2 + uint64(1)))
+    z = _mix(z ^ (uint64(attempt) * _M1 + uint64(7)))
+    return z
+
+
+@njit(cache=True, nogil=True)
+def next_uniform(s):
+    """``rng.uniform`` on a scalar state: returns ``(new_state, u)``."""
+    s = s + _GOLDEN
+    return s, float(_mix(s) >> uint64(11)) * _INV53
+
+
+# ------------------------------------------------------------ motion algebra (scalars)
+@njit(cache=True, nogil=True)
+def _vel(mv, x, y, z):
+    """``motion.velocity`` (same arithmetic)."""
+    if mv[0] == 0.0:
+        return mv[1], mv[2], mv[3], 0.0, 0.0, 0.0
+    w = 1.0 / mv[7]
+    dx, dy, dz = x - mv[4], y - mv[5], z - mv[6]
+    vx, vy, vz = cross(mv[1], mv[2], mv[3], dx, dy, dz)
+    par = dx * mv[1] + dy * mv[2] + dz * mv[3]
+    px, py, pz = dx - par * mv[1], dy - par * mv[2], dz - par * mv[3]
+    return vx * w, vy * w, vz * w, -px * w * w, -py * w * w, -pz * w * w
+
+
+@njit(cache=True, nogil=True)
+def _disp(mv, step, x, y, z):
+    """``motion.displace`` (same arithmetic)."""
+    if mv[0] == 0.0:
+        return x + step * mv[1], y + step * mv[2], z + step * mv[3]
+    return rotate_point(x, y, z, mv[4], mv[5], mv[6], mv[1], mv[2], mv[3], math.cos(step), math.sin(step))
+
+
+@njit(cache=True, nogil=True)
+def _rates_sphere(mv, px, py, pz, fx, fy, fz, sx, sy, bscale):
+    """``motion.contact_rates`` for a fixed-sphere contact (same arithmetic)."""
+    vx, vy, vz, ax, ay, az = _vel(mv, px, py, pz)
+    scale = mv[7] if mv[0] != 0.0 else bscale
+    nx, ny, nz = px - fx - sx, py - fy - sy, pz - fz
+    d = math.sqrt(nx * nx + ny * ny + nz * nz)
+    nx, ny, nz = nx / d, ny / d, nz / d
+    g1 = nx * vx + ny * vy + nz * vz
+    g2 = (vx * vx + vy * vy + vz * vz - g1 * g1) / d + nx * ax + ny * ay + nz * az
+    return g1, g2 * scale
+
+
+@njit(cache=True, nogil=True)
+def _rates_wall(mv, px, py, pz, m0, m1, m2, bscale):
+    vx, vy, vz, ax, ay, az = _vel(mv, px, py, pz)
+    scale = mv[7] if mv[0] != 0.0 else bscale
+    g1 = m0 * vx + m1 * vy + m2 * vz
+    g2 = m0 * ax + m1 * ay + m2 * az
+    return g1, g2 * scale
+
+
+@njit(cache=True, nogil=True)
+def _gap_sphere(x, y, z, qx, qy, qz, a, b):
+    return math.sqrt((x - qx) ** 2 + (y - qy) ** 2 + (z - qz) ** 2) - a - b
+
+
+@njit(cache=True, nogil=True)
+def _build(kind, sx, sy, sz, tx, ty, tz, cx, cy, cz, px, py, pz, a, tol, s):
+    """``motion.build_motion`` for kinds 0, 1, 2 and a one-sphere body. Returns
+    ``(ok, mv, state)``."""
+    none = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0)
+    if kind == 0:
+        return True, (0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 1.0, 0.0), s
+    dx, dy, dz = cx - sx, cy - sy, cz - sz
+    drawn = 0.0
+    if kind == 1:
+        ux, uy, uz = -dy, dx, 0.0
+        n = math.hypot(ux, uy)
+        dn = math.sqrt(dx * dx + dy * dy + dz * dz)
+        if n <= tol * dn:
+            if dz <= 0.0:
+                return False, none, s
+            s, u = next_uniform(s)
+            ang = 2.0 * math.pi * u
+            ux, uy, n = math.cos(ang), math.sin(ang), 1.0
+            drawn = 1.0
+        ux, uy = ux / n, uy / n
+    else:
+        ux, uy, uz = tx - sx, ty - sy, tz - sz
+        n = math.sqrt(ux * ux + uy * uy + uz * uz)
+        ux, uy, uz = ux / n, uy / n, uz / n
+        if abs(uz) > 1.0 - 1e-14:
+            return False, none, s
+        vx, vy, vz = cross(ux, uy, uz, dx, dy, dz)
+        vn = math.sqrt(vx * vx + vy * vy + vz * vz)
+        if vz > tol * vn:
+            ux, uy, uz = -ux, -uy, -uz
+        elif vz >= -tol * vn:
+            par = dx * ux + dy * uy + dz * uz
+            if dz - par * uz <= 0.0:
+                return False, none, s
+            s, u = next_uniform(s)
+            if u < 0.5:
+                ux, uy, uz = -ux, -uy, -uz
+            drawn = 1.0
+    # motion._rref with one sphere
+    r = math.sqrt((cx - sx) ** 2 + (cy - sy) ** 2 + (cz - sz) ** 2)
+    d = math.sqrt((px - sx) ** 2 + (py - sy) ** 2 + (pz - sz) ** 2) + a
+    if d > r:
+        r = d
+    return True, (1.0, ux, uy, uz, sx, sy, sz, r, drawn), s
+
+
+@njit(cache=True, nogil=True)
+def _consider(t, j, sx, sy, best, tie_eps, ties, ntie):
+    """``events._consider`` for one-sphere bodies; ``ties`` rows are ``(j, sx, sy, t)``."""
+    if t > best + tie_eps:
+        return best, ntie
+    if t < best:
+        best = t
+        n = 0
+        for q in range(ntie):
+            if ties[q, 3] <= best + tie_eps:
+                ties[n, 0], ties[n, 1], ties[n, 2], ties[n, 3] = ties[q, 0], ties[q, 1], ties[q, 2], ties[q, 3]
+                n += 1
+        ntie = n
+    for q in range(ntie):
+        if ties[q, 0] == j and ties[q, 1] == sx and ties[q, 2] == sy:
+            if t < ties[q, 3]:
+                ties[q, 3] = t
+            return best, ntie
+    if ntie < ties.shape[0]:
+        ties[ntie, 0], ties[ntie, 1], ties[ntie, 2], ties[ntie, 3] = j, sx, sy, t
+        ntie += 1
+    return best, ntie
+
+
+@njit(cache=True, nogil=True)
+def _wrap_index(ii, n, periodic, length):
+    if periodic:
+        iw = ii % n
+        return iw, ((ii - iw) // n) * length
+    return ii, 0.0
+
+
+# ------------------------------------------------------------------------- the loop
+@njit(cache=True, nogil=True)
+def run_spheres(k0, k1, seed, iparams, fparams, tpl_rad, tpl_cum, tpl_size_kind, tpl_size_par, tpl_bound,
+                region, walls, gi, gf, head, nxt, col_top, fpos, frad, nfix, body_tpl, body_scale,
+                contact_off, contact_other, counters, given_xy):
+    """Deposit single-sphere bodies ``k0 .. k1-1`` (see the module docstring). Returns
+    ``(status, k)`` like ``loop.run``. ``body_tpl`` / ``body_scale`` of length 0 are not
+    written (one template / no size distribution)."""
+    max_events, guard_policy, sticky_wall, max_redrops = iparams[0], iparams[1], iparams[2], iparams[3]
+    tol_touch, tol_rate, tol_steep, trial, overlap_bound, margin0 = (fparams[0], fparams[1], fparams[2],
+                                                                     fparams[3], fparams[4], fparams[5])
+    nx, ny, nz = gi[0], gi[1], gi[2]
+    perx, pery = gi[3] != 0, gi[4] != 0
+    x0, y0, z0, hx, hy, hz, lx, ly = gf[0], gf[1], gf[2], gf[3], gf[4], gf[5], gf[6], gf[7]
+    cell = min(gf[3], gf[4], gf[5])
+    nw = walls.shape[0]
+    ntpl = tpl_cum.shape[0]
+    kcap = 4096
+    ck_other = np.empty(kcap, np.int64)
+    ck_sx = np.empty(kcap)
+    ck_sy = np.empty(kcap)
+    ck_group = np.empty(kcap, np.int64)
+    g_other = np.empty(kcap, np.int64)
+    g_sx = np.empty(kcap)
+    g_sy = np.empty(kcap)
+    g_x = np.empty(kcap)
+    g_y = np.empty(kcap)
+    g_z = np.empty(kcap)
+    ties = np.empty((64, 4))
+    write_tpl = body_tpl.shape[0] > 0
+    write_scale = body_scale.shape[0] > 0
+    for k in range(k0, k1):
+        attempt = 0
+        while True:
+            s = stream_state(seed, k, attempt)
+            # loop._draw_body
+            s, u = next_uniform(s)
+            t = 0
+            while t < ntpl - 1 and u >= tpl_cum[t]:
+                t += 1
+            skind = tpl_size_kind[t]
+            spar = tpl_size_par[t]
+            scale = 1.0
+            if skind == 1:
+                s, u = next_uniform(s)
+                scale = 1.0 + spar * (2.0 * u - 1.0)
+            elif skind == 2:
+                while True:
+                    s, u1 = next_uniform(s)
+                    s, u2 = next_uniform(s)
+                    z = math.sqrt(-2.0 * math.log(1.0 - u1)) * math.cos(2.0 * math.pi * u2)
+                    if abs(z) <= 4.0:
+                        break
+                scale = math.exp(spar * z)
+            # rng.random_quaternion: three draws, the orientation of a sphere is not needed
+            s = s + _GOLDEN
+            s = s + _GOLDEN
+            s = s + _GOLDEN
+            gxy = given_xy.shape[0] > k and attempt == 0
+            a = tpl_rad[t] * scale
+            margin = margin0 * scale * tpl_bound[t]
+            ok = False
+            cx = cy = cz = 0.0
+            for tries in range(100000):
+                # loop._place with one sphere at the body origin
+                s, u = next_uniform(s)
+                cx = region[0] + (region[1] - region[0]) * u
+                s, u = next_uniform(s)
+                cy = region[2] + (region[3] - region[2]) * u
+                nan_g = True
+                if gxy:
+                    gx, gy = given_xy[k, 0], given_xy[k, 1]
+                    if not math.isnan(gx):
+                        cx, cy = gx, gy
+                        nan_g = False
+                px, py = cx + 0.0, cy + 0.0
+                ok = True
+                if region[4] > 0.0:
+                    if math.hypot(px - region[5], py - region[6]) + a > region[7]:
+                        ok = False
+                if ok:
+                    rmax = gf[8]
+                    reach = a + rmax
+                    i0, i1 = _axis_range(px - reach, px + reach, x0, hx, nx, perx)
+                    j0, j1 = _axis_range(py - reach, py + reach, y0, hy, ny, pery)
+                    if i1 - i0 >= nx:
+                        i0, i1 = 0, nx - 1
+                    if j1 - j0 >= ny:
+                        j0, j1 = 0, ny - 1
+                    top = -np.inf
+                    for jj in range(j0, j1 + 1):
+                        jw = jj % ny if pery else jj
+                        for ii in range(i0, i1 + 1):
+                            iw = ii % nx if perx else ii
+                            tt = col_top[jw * nx + iw]
+                            if tt > top:
+                                top = tt
+                    cz = -INF
+                    need = top + a + margin - 0.0
+                    if need > cz:
+                        cz = need
+                    for w in range(nw):
+                        mz = walls[w, 2]
+                        if mz > 1e-12:
+                            need = (walls[w, 3] + a + margin - walls[w, 0] * px - walls[w, 1] * py) / mz - 0.0
+                            if need > cz:
+                                cz = need
+                    if not math.isfinite(cz):
+                        cz = gf[2]
+                    break
+                if not nan_g:
+                    break
+                # a new orientation (three draws) and another position
+                s = s + _GOLDEN
+                s = s + _GOLDEN
+                s = s + _GOLDEN
+            if not ok:
+                return ST_NO_FIT, k
+            if nfix[0] + 1 > fpos.shape[0]:
+                return ST_SPHERES_FULL, k
+            # the body's centre of mass c and its sphere's centre p (equal but for signed zeros)
+            px, py, pz = cx + 0.0, cy + 0.0, cz + 0.0
+            bscale = scale * tpl_bound[t]
+            touch = tol_touch
+            theta_eps = 1e-7
+            nk = 0
+            events = 0
+            guard = False
+            while True:
+                # loop._group
+                ng = 0
+                for kk in range(nk):
+                    found = -1
+                    for g in range(ng):
+                        if g_other[g] == ck_other[kk] and g_sx[g] == ck_sx[kk] and g_sy[g] == ck_sy[kk]:
+                            found = g
+                            break
+                    if found < 0:
+                        j = ck_other[kk]
+                        g_other[ng], g_sx[ng], g_sy[ng] = j, ck_sx[kk], ck_sy[kk]
+                        if j >= 0:
+                            g_x[ng], g_y[ng], g_z[ng] = fpos[j, 0] + ck_sx[kk], fpos[j, 1] + ck_sy[kk], fpos[j, 2]
+                        found = ng
+                        ng += 1
+                    ck_group[kk] = found
+                if sticky_wall >= 0:
+                    sticky = False
+                    for kk in range(nk):
+                        if ck_other[kk] == -1 - sticky_wall:
+                            sticky = True
+                    if sticky:
+                        counters[C_STICKY] += 1
+                        break
+                # ---------------------------------------------------- motion.select
+                best_kind, bg1, bg2 = -1, -1, -1
+                best_mv = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0)
+                best_steep = 0.0
+                best_n2 = 0
+                best_n3 = 0
+                n_total = 1 + ng + ng * (ng - 1) // 2
+                a1 = 0
+                a2 = 1
+                for idx in range(n_total):
+                    if idx == 0:
+                        kind, ga, gb = 0, -1, -1
+                    elif idx <= ng:
+                        ga = idx - 1
+                        kind, gb = (1 if g_other[ga] >= 0 else 4), -1
+                    else:
+                        s1 = g_other[a1] >= 0
+                        s2 = g_other[a2] >= 0
+                        if s1 and s2:
+                            kind, ga, gb = 2, a1, a2
+                        elif s1:
+                            kind, ga, gb = 3, a1, a2
+                        elif s2:
+                            kind, ga, gb = 3, a2, a1
+                        else:
+                            kind, ga, gb = 5, a1, a2
+                        a2 += 1
+                        if a2 == ng:
+                            a1 += 1
+                            a2 = a1 + 1
+                    if kind >= 3:
+                        continue  # horizontal walls only: these motions do not exist
+                    if kind == 0:
+                        ok, mv, s = _build(0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, cx, cy, cz, px, py, pz, a, tol_steep, s)
+                    elif kind == 1:
+                        ok, mv, s = _build(1, g_x[ga], g_y[ga], g_z[ga], 0.0, 0.0, 0.0, cx, cy, cz, px, py, pz, a,
+                                           tol_steep, s)
+                    else:
+                        ok, mv, s = _build(2, g_x[ga], g_y[ga], g_z[ga], g_x[gb], g_y[gb], g_z[gb], cx, cy, cz,
+                                           px, py, pz, a, tol_steep, s)
+                    if not ok:
+                        continue
+                    # motion.evaluate
+                    vx, vy, vz, ax, ay, az = _vel(mv, cx, cy, cz)
+                    vn = math.sqrt(vx * vx + vy * vy + vz * vz)
+                    n2 = 0
+                    n3 = 0
+                    allowed = True
+                    if vz < -tol_steep:
+                        steep = vz / vn
+                    elif vz <= tol_steep:
+                        sc = mv[7] if mv[0] != 0.0 else bscale
+                        if az * sc < -tol_steep:
+                            steep = -1e-300
+                            n2 += 1
+                        else:
+                            allowed = False
+                    else:
+                        allowed = False
+                    if not allowed:
+                        continue
+                    step = trial if mv[0] != 0.0 else trial * bscale
+                    for kk in range(nk):
+                        g = ck_group[kk]
+                        if g == ga or g == gb:
+                            continue
+                        j = ck_other[kk]
+                        if j >= 0:
+                            r1, r2 = _rates_sphere(mv, px, py, pz, fpos[j, 0], fpos[j, 1], fpos[j, 2], ck_sx[kk],
+                                                   ck_sy[kk], bscale)
+                        else:
+                            w = -1 - j
+                            r1, r2 = _rates_wall(mv, px, py, pz, walls[w, 0], walls[w, 1], walls[w, 2], bscale)
+                        if r1 > tol_rate:
+                            continue
+                        if r1 < -tol_rate:
+                            allowed = False
+                            break
+                        if r2 > tol_rate:
+                            n2 += 1
+                            continue
+                        if r2 < -tol_rate:
+                            allowed = False
+                            break
+                        x, y, z = _disp(mv, step, px, py, pz)
+                        if j >= 0:
+                            qx, qy, qz = fpos[j, 0] + ck_sx[kk], fpos[j, 1] + ck_sy[kk], fpos[j, 2]
+                            before = _gap_sphere(px, py, pz, qx, qy, qz, a, frad[j])
+                            after = _gap_sphere(x, y, z, qx, qy, qz, a, frad[j])
+                        else:
+                            w = -1 - j
+                            before = walls[w, 0] * px + walls[w, 1] * py + walls[w, 2] * pz - walls[w, 3] - a
+                            after = walls[w, 0] * x + walls[w, 1] * y + walls[w, 2] * z - walls[w, 3] - a
+                        if after > before:
+                            n3 += 1
+                            continue
+                        allowed = False
+                        break
+                    if allowed and (steep < best_steep - tol_steep or (best_kind < 0 and steep < best_steep)):
+                        best_kind, bg1, bg2, best_mv, best_steep = kind, ga, gb, mv, steep
+                        best_n2, best_n3 = n2, n3
+                        if kind == 0:
+                            break
+                if best_kind >= 0:
+                    counters[C_SECOND_ORDER] += best_n2
+                    counters[C_TRIAL_STEP] += best_n3
+                    if best_mv[8] != 0.0:
+                        counters[C_RANDOM_AXIS] += 1
+                kind, g1, g2, mv = best_kind, bg1, bg2, best_mv
+                # ------------------------------------------------------------- events
+                if kind < 0:
+                    break
+                if events >= max_events:
+                    guard = True
+                    break
+                events += 1
+                counters[C_EVENTS] += 1
+                tie_eps = 4.0 * touch * bscale
+                ntie = 0
+                rmax = gf[8]
+                if mv[0] != 0.0:
+                    ux, uy, uz = mv[1], mv[2], mv[3]
+                    ox, oy, oz = mv[4], mv[5], mv[6]
+                    # events.rotation_limit (kinds 1 and 2)
+                    lim = bottom_angle(cx, cy, cz, ox, oy, oz, ux, uy, uz, TWO_PI)
+                    if lim < theta_eps:
+                        lim = INF
+                    lim_ev = EV_BOTTOM
+                    s1x, s1y, s1z = g_x[g1], g_y[g1], g_z[g1]
+                    s2x = s2y = s2z = 0.0
+                    if kind == 2:
+                        s2x, s2y, s2z = g_x[g2], g_y[g2], g_z[g2]
+                    for kk in range(nk):
+                        g = ck_group[kk]
+                        if g != g1 and g != g2:
+                            continue
+                        if g_other[g] >= 0:
+                            tt = height_crossing_angle(px, py, pz, g_z[g], ox, oy, oz, ux, uy, uz, lim)
+                            if theta_eps <= tt < lim:
+                                lim, lim_ev = tt, EV_RELEASE
+                        if kind == 2:
+                            if g == g2:
+                                tt = pivot_release_angle(cx, cy, cz, px, py, pz, s1x, s1y, s1z, s2x, s2y, s2z,
+                                                         ux, uy, uz, lim)
+                            else:
+                                tt = pivot_release_angle(cx, cy, cz, px, py, pz, s2x, s2y, s2z, s1x, s1y, s1z,
+                                                         ux, uy, uz, lim)
+                            if theta_eps <= tt < lim:
+                                lim, lim_ev = tt, EV_RELEASE
+                    # events.rotation_contacts, searched a little past the limit event (a contact
+                    # reached at the same moment as a release joins the contact set with it)
+                    teps = tie_eps / mv[7]
+                    best = INF
+                    search = lim + teps
+                    for w in range(nw):
+                        j = -1 - w
+                        kf = -1
+                        for kk in range(nk):
+                            if ck_other[kk] == j and ck_sx[kk] == 0.0 and ck_sy[kk] == 0.0:
+                                kf = kk
+                                break
+                        if kf >= 0 and (ck_group[kf] == g1 or ck_group[kf] == g2):
+                            continue
+                        tt = plane_contact_angle(px, py, pz, a, walls[w, 0], walls[w, 1], walls[w, 2], walls[w, 3],
+                                                 ox, oy, oz, ux, uy, uz, search)
+                        if kf >= 0 and tt < theta_eps:
+                            continue
+                        if tt <= best + teps:
+                            best, ntie = _consider(tt, j, 0.0, 0.0, best, teps, ties, ntie)
+                    if best < search:
+                        search = best
+                    # geometry.decompose of p about the axis
+                    ddx, ddy, ddz = px - ox, py - oy, pz - oz
+                    par = ddx * ux + ddy * uy + ddz * uz
+                    q0, q1, q2 = ddx - par * ux, ddy - par * uy, ddz - par * uz
+                    w0, w1, w2 = cross(ux, uy, uz, q0, q1, q2)
+                    rr = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2)
+                    rax = 0.0
+                    if rr > rax:
+                        rax = rr
+                    t0 = 0.0
+                    while t0 < search:
+                        t1 = search if rax * (search - t0) <= cell else t0 + cell / rax
+                        counters[C_WINDOWS] += 1
+                        half = 0.5 * (t1 - t0)
+                        cm, sm = math.cos(t0 + half), math.sin(t0 + half)
+                        mx = ox + par * ux + q0 * cm + w0 * sm
+                        my = oy + par * uy + q1 * cm + w1 * sm
+                        mz = oz + par * uz + q2 * cm + w2 * sm
+                        reach = rr * half + a + rmax
+                        arc = rr * half + a
+                        # grid.gather over the box, candidates processed in the same order
+                        i0, i1 = _axis_range(mx - reach, mx + reach, x0, hx, nx, perx)
+                        j0, j1 = _axis_range(my - reach, my + reach, y0, hy, ny, pery)
+                        kz0 = int(math.floor((mz - reach - z0) / hz))
+                        kz1 = int(math.floor((mz + reach - z0) / hz))
+                        if kz0 < 0:
+                            kz0 = 0
+                        if kz1 > nz - 1:
+                            kz1 = nz - 1
+                        ncand = 0
+                        for kz in range(kz0, kz1 + 1):
+                            for jj in range(j0, j1 + 1):
+                                jw, shy = _wrap_index(jj, ny, pery, ly)
+                                for ii in range(i0, i1 + 1):
+                                    iw, shx = _wrap_index(ii, nx, perx, lx)
+                                    j = head[(kz * ny + jw) * nx + iw]
+                                    while j >= 0:
+                                        ncand += 1
+                                        fx, fy, fz = fpos[j, 0] + shx, fpos[j, 1] + shy, fpos[j, 2]
+                                        ex, ey, ez = fx - mx, fy - my, fz - mz
+                                        bj = frad[j]
+                                        lim2 = arc + bj
+                                        if ex * ex + ey * ey + ez * ez <= lim2 * lim2:
+                                            # reject spheres that do not meet the circle of p at all
+                                            # (no root: first_upcrossing gives inf), with a margin far
+                                            # above round-off
+                                            fdx, fdy, fdz = fx - ox, fy - oy, fz - oz
+                                            fpar = fdx * ux + fdy * uy + fdz * uz
+                                            f0, f1, f2 = fdx - fpar * ux, fdy - fpar * uy, fdz - fpar * uz
+                                            fr = math.sqrt(f0 * f0 + f1 * f1 + f2 * f2)
+                                            dpar = par - fpar
+                                            dr = rr - fr
+                                            touchd = a + bj
+                                            if dpar * dpar + dr * dr <= touchd * touchd * (1.0 + 1e-9) + 1e-12 * (
+                                                    rr * rr + fr * fr + dpar * dpar):
+                                                kf = -1
+                                                for kk in range(nk):
+                                                    if ck_other[kk] == j and ck_sx[kk] == shx and ck_sy[kk] == shy:
+                                                        kf = kk
+                                                        break
+                                                if not (kf >= 0 and (ck_group[kf] == g1 or ck_group[kf] == g2)):
+                                                    tt = sphere_contact_angle(px, py, pz, fx, fy, fz, a + bj,
+                                                                              ox, oy, oz, ux, uy, uz, search)
+                                                    if not (kf >= 0 and tt < theta_eps):
+                                                        if tt <= best + teps:
+                                                            best, ntie = _consider(tt, j, shx, shy, best, teps, ties,
+                                                                                   ntie)
+                                        j = nxt[j]
+                        counters[C_CANDIDATES] += ncand
+                        if best < search:
+                            search = best
+                        t0 = t1
+                    step = best
+                    if step <= lim:
+                        ev = EV_CONTACT
+                    else:
+                        # ties within round-off after the limit are kept (added if they touch)
+                        if not math.isfinite(step):
+                            ntie = 0
+                        step, ev = lim, lim_ev
+                        if not math.isfinite(step):
+                            step = TWO_PI
+                else:
+                    # events.translation_contacts (free fall)
+                    vx, vy, vz = mv[1], mv[2], mv[3]
+                    best = INF
+                    for w in range(nw):
+                        j = -1 - w
+                        kf = -1
+                        for kk in range(nk):
+                            if ck_other[kk] == j and ck_sx[kk] == 0.0 and ck_sy[kk] == 0.0:
+                                kf = kk
+                                break
+                        if kf >= 0:
+                            continue
+                        tt = plane_contact_distance(px, py, pz, a, walls[w, 0], walls[w, 1], walls[w, 2], walls[w, 3],
+                                                    vx, vy, vz)
+                        if tt <= best + tie_eps:
+                            best, ntie = _consider(tt, j, 0.0, 0.0, best, tie_eps, ties, ntie)
+                    search = min(INF, best)
+                    if not math.isfinite(search) and vz < 0.0:
+                        zmin = INF
+                        if pz - a < zmin:
+                            zmin = pz - a
+                        search = max(0.0, (zmin - gf[2] + 2.0 * gf[8] + gf[5]) / -vz)
+                    if not math.isfinite(search):
+                        return ST_FELL_OUT, k
+                    t0 = 0.0
+                    reach = a + rmax
+                    while t0 < search:
+                        t1 = min(search, t0 + cell)
+                        counters[C_WINDOWS] += 1
+                        xa, ya, za = px + t0 * vx, py + t0 * vy, pz + t0 * vz
+                        xb, yb, zb = px + t1 * vx, py + t1 * vy, pz + t1 * vz
+                        seg = t1 - t0
+                        i0, i1 = _axis_range(min(xa, xb) - reach, max(xa, xb) + reach, x0, hx, nx, perx)
+                        j0, j1 = _axis_range(min(ya, yb) - reach, max(ya, yb) + reach, y0, hy, ny, pery)
+                        kz0 = int(math.floor((min(za, zb) - reach - z0) / hz))
+                        kz1 = int(math.floor((max(za, zb) + reach - z0) / hz))
+                        if kz0 < 0:
+                            kz0 = 0
+                        if kz1 > nz - 1:
+                            kz1 = nz - 1
+                        ncand = 0
+                        for kz in range(kz0, kz1 + 1):
+                            for jj in range(j0, j1 + 1):
+                                jw, shy = _wrap_index(jj, ny, pery, ly)
+                                for ii in range(i0, i1 + 1):
+                                    iw, shx = _wrap_index(ii, nx, perx, lx)
+                                    j = head[(kz * ny + jw) * nx + iw]
+                                    while j >= 0:
+                                        ncand += 1
+                                        fx, fy, fz = fpos[j, 0] + shx, fpos[j, 1] + shy, fpos[j, 2]
+                                        ex, ey, ez = fx - xa, fy - ya, fz - za
+                                        along = ex * vx + ey * vy + ez * vz
+                                        if along < 0.0:
+                                            along = 0.0
+                                        elif along > seg:
+                                            along = seg
+                                        ex, ey, ez = ex - along * vx, ey - along * vy, ez - along * vz
+                                        bj = frad[j]
+                                        lim2 = a + bj
+                                        if ex * ex + ey * ey + ez * ez <= lim2 * lim2:
+                                            kf = -1
+                                            for kk in range(nk):
+                                                if ck_other[kk] == j and ck_sx[kk] == shx and ck_sy[kk] == shy:
+                                                    kf = kk
+                                                    break
+                                            if kf < 0:
+                                                tt = sphere_contact_distance(px, py, pz, fx, fy, fz, a + bj, vx, vy, vz)
+                                                if tt <= best + tie_eps:
+                                                    best, ntie = _consider(tt, j, shx, shy, best, tie_eps, ties, ntie)
+                                        j = nxt[j]
+                        counters[C_CANDIDATES] += ncand
+                        if best < search:
+                            search = best
+                        t0 = t1
+                    step = best
+                    if not math.isfinite(step):
+                        return ST_FELL_OUT, k
+                    ev = EV_CONTACT
+                # loop._apply
+                px, py, pz = _disp(mv, step, px, py, pz)
+                cx, cy, cz = _disp(mv, step, cx, cy, cz)
+                if ev == EV_CONTACT:
+                    counters[C_CONTACT_EVENTS] += 1
+                elif ev == EV_RELEASE:
+                    counters[C_RELEASES] += 1
+                else:
+                    counters[C_BOTTOMS] += 1
+                # the new contact set
+                n_new = 0
+                lim_touch = touch * a
+                for kk in range(nk):
+                    j = ck_other[kk]
+                    if j >= 0:
+                        gap = _gap_sphere(px, py, pz, fpos[j, 0] + ck_sx[kk], fpos[j, 1] + ck_sy[kk], fpos[j, 2], a,
+                                          frad[j])
+                    else:
+                        w = -1 - j
+                        gap = walls[w, 0] * px + walls[w, 1] * py + walls[w, 2] * pz - walls[w, 3] - a
+                    if gap <= lim_touch:
+                        ck_other[n_new], ck_sx[n_new], ck_sy[n_new] = j, ck_sx[kk], ck_sy[kk]
+                        n_new += 1
+                nk = n_new
+                for qq in range(ntie):
+                    if nk >= kcap:
+                        return ST_TOO_MANY_CONTACTS, k
+                    j = int(ties[qq, 0])
+                    tsx, tsy = ties[qq, 1], ties[qq, 2]
+                    ck_other[nk], ck_sx[nk], ck_sy[nk] = j, tsx, tsy
+                    if j >= 0:
+                        gap = _gap_sphere(px, py, pz, fpos[j, 0] + tsx, fpos[j, 1] + tsy, fpos[j, 2], a, frad[j])
+                    else:
+                        w = -1 - j
+                        gap = walls[w, 0] * px + walls[w, 1] * py + walls[w, 2] * pz - walls[w, 3] - a
+                    if gap < -overlap_bound * a:
+                        counters[C_OVERLAP] += 1
+                    if gap <= lim_touch or (ev == EV_CONTACT and ties[qq, 3] == step):
+                        nk += 1
+            if guard:
+                counters[C_GUARD] += 1
+                if guard_policy == GUARD_REDROP and attempt < max_redrops:
+                    counters[C_REDROPS] += 1
+                    attempt += 1
+                    continue
+                if guard_policy == GUARD_ERROR or guard_policy == GUARD_REDROP:
+                    return ST_GUARD, k
+                counters[C_FROZEN_GUARD] += 1
+            break
+        if events > counters[C_MAX_EVENTS]:
+            counters[C_MAX_EVENTS] = events
+        # classify the frozen state
+        ng = 0
+        n_sphere_pivots = 0
+        for kk in range(nk):
+            found = False
+            for q in range(kk):
+                if ck_other[q] == ck_other[kk] and ck_sx[q] == ck_sx[kk] and ck_sy[q] == ck_sy[kk]:
+                    found = True
+                    break
+            if not found:
+                ng += 1
+                if ck_other[kk] >= 0:
+                    n_sphere_pivots += 1
+        if n_sphere_pivots == 0:
+            counters[C_FLOOR_ONLY] += 1
+        elif ng == n_sphere_pivots and ng == 1:
+            counters[C_HANG_ONE] += 1
+        elif ng == n_sphere_pivots and ng == 2:
+            counters[C_HANG_TWO] += 1
+        n0 = nfix[0]
+        izf = int(math.floor((pz - z0) / hz))
+        if izf < 0:
+            izf = 0
+        if izf >= nz:
+            return ST_GRID_FULL, k
+        co = contact_off[k]
+        if co + nk > contact_other.shape[0]:
+            return ST_CONTACTS_FULL, k
+        # wrap into the periodic cell: the centre of mass first, the sphere with it
+        shx = 0.0
+        shy = 0.0
+        if perx:
+            shx = -math.floor(cx / lx) * lx
+        if pery:
+            shy = -math.floor(cy / ly) * ly
+        x = px + shx
+        y = py + shy
+        if perx:
+            x -= math.floor(x / lx) * lx
+        if pery:
+            y -= math.floor(y / ly) * ly
+        fpos[n0, 0], fpos[n0, 1], fpos[n0, 2] = x, y, pz
+        frad[n0] = a
+        # grid.insert
+        ix = int(math.floor((x - x0) / hx))
+        if perx:
+            ix = ix % nx
+        elif ix < 0:
+            ix = 0
+        elif ix >= nx:
+            ix = nx - 1
+        iy = int(math.floor((y - y0) / hy))
+        if pery:
+            iy = iy % ny
+        elif iy < 0:
+            iy = 0
+        elif iy >= ny:
+            iy = ny - 1
+        col = iy * nx + ix
+        cidx = izf * nx * ny + col
+        nxt[n0] = head[cidx]
+        head[cidx] = n0
+        top = pz + a
+        if top > col_top[col]:
+            col_top[col] = top
+        if a > gf[8]:
+            gf[8] = a
+        nfix[0] = n0 + 1
+        if write_tpl:
+            body_tpl[k] = t
+        if write_scale:
+            body_scale[k] = scale
+        for kk in range(nk):
+            contact_other[co + kk] = ck_other[kk]
+        contact_off[k + 1] = co + nk
+    return ST_OK, k1
