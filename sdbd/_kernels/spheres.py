@@ -96,9 +96,9 @@ def _disp(mv, step, x, y, z):
 
 
 @njit(cache=True, nogil=True)
-def _rates_sphere(mv, px, py, pz, fx, fy, fz, sx, sy, bscale):
-    """``motion.contact_rates`` for a fixed-sphere contact (same arithmetic)."""
-    vx, vy, vz, ax, ay, az = _vel(mv, px, py, pz)
+def _rates_sphere(mv, px, py, pz, fx, fy, fz, sx, sy, bscale, vx, vy, vz, ax, ay, az):
+    """``motion.contact_rates`` for a fixed-sphere contact (same arithmetic); ``v``, ``a`` are
+    ``_vel(mv, p)``, the same for every contact of a one-sphere body."""
     scale = mv[7] if mv[0] != 0.0 else bscale
     nx, ny, nz = px - fx - sx, py - fy - sy, pz - fz
     d = math.sqrt(nx * nx + ny * ny + nz * nz)
@@ -109,8 +109,7 @@ def _rates_sphere(mv, px, py, pz, fx, fy, fz, sx, sy, bscale):
 
 
 @njit(cache=True, nogil=True)
-def _rates_wall(mv, px, py, pz, m0, m1, m2, bscale):
-    vx, vy, vz, ax, ay, az = _vel(mv, px, py, pz)
+def _rates_wall(mv, m0, m1, m2, bscale, vx, vy, vz, ax, ay, az):
     scale = mv[7] if mv[0] != 0.0 else bscale
     g1 = m0 * vx + m1 * vy + m2 * vz
     g2 = m0 * ax + m1 * ay + m2 * az
@@ -415,7 +414,11 @@ def run_spheres(k0, k1, seed, iparams, fparams, tpl_rad, tpl_cum, tpl_size_kind,
                         allowed = False
                     if not allowed:
                         continue
+                    # a motion that cannot replace the best one needs no contact tests
+                    if not (steep < best_steep - tol_steep or (best_kind < 0 and steep < best_steep)):
+                        continue
                     step = trial if mv[0] != 0.0 else trial * bscale
+                    pvx, pvy, pvz, pax, pay, paz = _vel(mv, px, py, pz)
                     for kk in range(nk):
                         g = ck_group[kk]
                         if g == ga or g == gb:
@@ -423,10 +426,11 @@ def run_spheres(k0, k1, seed, iparams, fparams, tpl_rad, tpl_cum, tpl_size_kind,
                         j = ck_other[kk]
                         if j >= 0:
                             r1, r2 = _rates_sphere(mv, px, py, pz, fpos[j, 0], fpos[j, 1], fpos[j, 2], ck_sx[kk],
-                                                   ck_sy[kk], bscale)
+                                                   ck_sy[kk], bscale, pvx, pvy, pvz, pax, pay, paz)
                         else:
                             w = -1 - j
-                            r1, r2 = _rates_wall(mv, px, py, pz, walls[w, 0], walls[w, 1], walls[w, 2], bscale)
+                            r1, r2 = _rates_wall(mv, walls[w, 0], walls[w, 1], walls[w, 2], bscale,
+                                                 pvx, pvy, pvz, pax, pay, paz)
                         if r1 > tol_rate:
                             continue
                         if r1 < -tol_rate:
@@ -686,9 +690,14 @@ def run_spheres(k0, k1, seed, iparams, fparams, tpl_rad, tpl_cum, tpl_size_kind,
                     if not math.isfinite(step):
                         return ST_FELL_OUT, k
                     ev = EV_CONTACT
-                # loop._apply
-                px, py, pz = _disp(mv, step, px, py, pz)
-                cx, cy, cz = _disp(mv, step, cx, cy, cz)
+                # loop._apply (one cos/sin for both points: the same values _disp computes)
+                if mv[0] == 0.0:
+                    px, py, pz = px + step * mv[1], py + step * mv[2], pz + step * mv[3]
+                    cx, cy, cz = cx + step * mv[1], cy + step * mv[2], cz + step * mv[3]
+                else:
+                    cs, sn = math.cos(step), math.sin(step)
+                    px, py, pz = rotate_point(px, py, pz, mv[4], mv[5], mv[6], mv[1], mv[2], mv[3], cs, sn)
+                    cx, cy, cz = rotate_point(cx, cy, cz, mv[4], mv[5], mv[6], mv[1], mv[2], mv[3], cs, sn)
                 if ev == EV_CONTACT:
                     counters[C_CONTACT_EVENTS] += 1
                 elif ev == EV_RELEASE:
