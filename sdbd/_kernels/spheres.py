@@ -194,7 +194,15 @@ def _consider(t, j, sx, sy, best, tie_eps, ties, ntie):
 
 @njit(cache=True, nogil=True)
 def _wrap_index(ii, n, periodic, length):
+    """The wrapped cell index and the image shift of ``grid.gather`` (``iw = ii % n``,
+    ``shift = ((ii - iw) // n) * length``), without integer division in the common cases."""
     if periodic:
+        if 0 <= ii < n:
+            return ii, 0 * length
+        if -n <= ii < 0:
+            return ii + n, -1 * length
+        if n <= ii < 2 * n:
+            return ii - n, 1 * length
         iw = ii % n
         return iw, ((ii - iw) // n) * length
     return ii, 0.0
@@ -291,9 +299,9 @@ def run_spheres(k0, k1, seed, iparams, fparams, tpl_rad, tpl_cum, tpl_size_kind,
                         j0, j1 = 0, ny - 1
                     top = -np.inf
                     for jj in range(j0, j1 + 1):
-                        jw = jj % ny if pery else jj
+                        jw, _ = _wrap_index(jj, ny, pery, ly)
                         for ii in range(i0, i1 + 1):
-                            iw = ii % nx if perx else ii
+                            iw, _ = _wrap_index(ii, nx, perx, lx)
                             tt = col_top[jw * nx + iw]
                             if tt > top:
                                 top = tt
