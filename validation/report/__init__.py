@@ -133,6 +133,7 @@ def main(argv=None):
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.time()
+    load0 = [round(x, 2) for x in os.getloadavg()]
     versions = software_versions()
     print(f"suite {args.suite}: {len(tasks)} tasks -> {out} (scheduler {args.scheduler})", file=sys.stderr)
     results, stats = run_suite(tasks, out, versions, scheduler=args.scheduler, n_workers=args.workers,
@@ -140,6 +141,8 @@ def main(argv=None):
     stats["total_seconds"] = time.time() - t0
     summary = build_summary(results, args.suite, _command(args), versions, stats)
     summary["cache_dir"] = str(args.cache or (out / "cache"))
+    summary["machine"]["load_average_start"] = load0
+    summary["machine"]["load_average_end"] = [round(x, 2) for x in os.getloadavg()]
     (out / "summary.json").write_text(json.dumps(summary, indent=1, sort_keys=False) + "\n")
     gi = out / ".gitignore"
     if not gi.exists():
@@ -154,6 +157,7 @@ def main(argv=None):
         from .render import write_report
         write_report(out, results, summary, comparison=cmp)
     summary["timing"]["total_seconds"] = time.time() - t0
+    summary["machine"]["load_average_end"] = [round(x, 2) for x in os.getloadavg()]
     (out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
     print(f"wrote {out / 'summary.json'}" + ("" if args.no_report else f" and {out / 'report.md'}")
           + f" in {time.time() - t0:.1f} s; statuses {summary['status_counts']}", file=sys.stderr)

@@ -290,6 +290,11 @@ def write_report(out, results, summary, comparison=None):
         f"(`{summary.get('cache_dir', 'cache/')}`, keyed by task and software version); "
         f"scheduler {tim['scheduler']}; run phase {tim.get('run_seconds', 0):.0f} s. "
         f"Statuses: " + ", ".join(f"{k} {v}" for k, v in sorted(summary["status_counts"].items())) + ".\n")
+    la = summary["machine"].get("load_average_start"), summary["machine"].get("load_average_end")
+    if la[0] and la[1]:
+        add(f"Run times are wall times of one task on one core. Load average (1, 5, 15 min) at the start "
+            f"{la[0]}, at the end {la[1]} on {summary['machine'].get('cpus')} cores: a load above the core "
+            "count means other jobs shared the machine and the run times are inflated accordingly.\n")
     bad = [r for r in results if r["status"] not in ("ok", "refused") or
            (r["task"].get("expect") == "refused" and r["status"] != "refused")]
     if bad:
@@ -383,7 +388,8 @@ def write_report(out, results, summary, comparison=None):
     add("## 3. DEM toward the SDBD limit\n")
     add("SDBD is the limit of no sliding (infinite friction), no rolling, no inertia and frozen-once-stable "
         "bodies. The sweep raises friction and rolling resistance and replaces the batch pour (all bodies "
-        "placed at once, then falling) by rain (one body at a time, at a low rate), and compares φ_bulk with the "
+        "placed at once, then falling) by rain (bodies enter one at a time at N per second of simulated time, "
+        "i.e. one body every 2 ms for N = 500, from just above the growing bed), and compares φ_bulk with the "
         "SDBD bed on the same base and count (band: ± 1 s.e.).\n")
     fn = _sweep_figure(out, sweeps, matched)
     if fn:
