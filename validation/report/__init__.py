@@ -53,6 +53,9 @@ def _parser():
                    help="run only tasks whose id contains this text (repeatable)")
     p.add_argument("--no-report", action="store_true", help="write summary.json only (no plots, no report.md)")
     p.add_argument("--list", action="store_true", help="list the tasks of the suite and exit")
+    p.add_argument("--render-only", action="store_true",
+                   help="rebuild report.md and the plots from <out>/summary.json and the cache, running "
+                        "nothing (results are looked up with the software versions recorded in the summary)")
     return p
 
 
@@ -120,6 +123,25 @@ def _counts(it):
     return out
 
 
+def _render_only(args, tasks, out):
+    from .render import write_report
+    from .runner import _placeholder, load_cached
+
+    summary = json.loads((out / "summary.json").read_text())
+    cache = Path(args.cache or summary.get("cache_dir") or (out / "cache"))
+    results = []
+    for t in tasks:
+        k = task_key(t, summary["versions"])
+        r = load_cached(cache, k) or _placeholder(t, k, "missing", "no cached result for the versions of the summary")
+        r["cached"] = summary["tasks"].get(t["id"], {}).get("cached", r.get("cached"))
+        results.append(r)
+    write_report(out, results, summary)
+    missing = sum(r["status"] == "missing" for r in results)
+    print(f"re-rendered {out / 'report.md'} from {cache} ({missing} task(s) without a cached result)",
+          file=sys.stderr)
+    return 0 if not missing else 3
+
+
 def main(argv=None):
     args = _parser().parse_args(argv)
     tasks = get_suite(args.suite)
@@ -132,6 +154,8 @@ def main(argv=None):
         return 0
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    if args.render_only:
+        return _render_only(args, tasks, out)
     t0 = time.time()
     load0 = [round(x, 2) for x in os.getloadavg()]
     versions = software_versions()

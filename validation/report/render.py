@@ -182,7 +182,7 @@ def _sweep_figure(out, sweeps, refs):
         for xi, r in zip(x, rs):
             if not _ok(r):
                 ax.annotate(r["status"], (xi, ax.get_ylim()[0]), fontsize=7, color="red")
-        ref = refs.get(scene)
+        ref = refs.get((scene, rs[0]["task"]["scene"]["count"]))
         if ref is not None:
             v, s = _v(ref, "phi_bulk"), _e(ref, "phi_bulk")
             ax.axhspan(v - s, v + s, color=ENGINE_COLORS["sdbd"], alpha=0.25)
@@ -260,7 +260,7 @@ def write_report(out, results, summary, comparison=None):
     for r in results:
         by_scene.setdefault(r["task"].get("scene_name"), []).append(r)
     main = {}          # scene -> main SDBD result (group scene, not matched)
-    matched = {}       # scene -> SDBD result on the DEM base
+    matched = {}       # (scene, N) -> SDBD result on the DEM base and count
     dem = {}           # (scene, engine) -> DEM scene result
     stiff = {}         # (engine, scene) -> stiffness results
     sweeps = {}
@@ -269,16 +269,19 @@ def write_report(out, results, summary, comparison=None):
         g = t.get("group")
         sc = t.get("scene_name")
         if t["engine"] == "sdbd" and g == "scene":
-            (matched if t.get("params", {}).get("matched") else main)[sc] = r
+            if t.get("params", {}).get("matched"):
+                matched[(sc, t["scene"]["count"])] = r
+            else:
+                main[sc] = r
         elif g == "scene":
-            dem[(sc, t["engine"])] = r
+            dem[(sc, t["engine"], t["scene"]["count"])] = r
         elif g == "stiffness":
             stiff.setdefault((t["engine"], sc), []).append(r)
         elif g == "sweep":
             sweeps.setdefault((t["engine"], sc), []).append(r)
     # the E = 1e7 scene runs are the baseline stiffness point
-    for (sc, eng), r in dem.items():
-        if (eng, sc) in stiff:
+    for (sc, eng, n), r in dem.items():
+        if (eng, sc) in stiff and n == stiff[(eng, sc)][0]["task"]["scene"]["count"]:
             stiff[(eng, sc)].append(r)
 
     tim = summary["timing"]
@@ -319,7 +322,9 @@ def write_report(out, results, summary, comparison=None):
     for sc in by_scene:
         if sc in ("extreme",):
             continue
-        rows = [main.get(sc), matched.get(sc)] + [dem.get((sc, e)) for e in ("liggghts", "yade")]
+        sizes = sorted({n for (s_, n) in matched if s_ == sc} | {n for (s_, e, n) in dem if s_ == sc})
+        rows = [main.get(sc)] + [x for n in sizes for x in
+                                 (matched.get((sc, n)), dem.get((sc, "liggghts", n)), dem.get((sc, "yade", n)))]
         for r in rows:
             if r is None:
                 continue
@@ -332,23 +337,24 @@ def write_report(out, results, summary, comparison=None):
     for sc, rs in by_scene.items():
         if sc == "extreme":
             continue
-        shown = [r for r in (main.get(sc), matched.get(sc), dem.get((sc, "liggghts")), dem.get((sc, "yade")))
+        sizes = sorted({n for (s_, n) in matched if s_ == sc} | {n for (s_, e, n) in dem if s_ == sc})
+        shown = [r for r in [main.get(sc)] + [x for n in sizes for x in (matched.get((sc, n)), dem.get((sc, "liggghts", n)),
+                                                                         dem.get((sc, "yade", n)))]
                  if r is not None]
         if not shown:
             continue
         fn = _scene_figure(out, sc, shown)
         add(f"### {sc}\n")
         add(f"![{sc}]({fn})\n")
-        ref = matched.get(sc)
         lines = []
-        for eng in ("liggghts", "yade"):
-            r = dem.get((sc, eng))
-            if r is None or ref is None:
+        for (s_, eng, n), r in sorted(dem.items()):
+            ref = matched.get((sc, n))
+            if s_ != sc or ref is None:
                 continue
             if not _ok(r):
                 lines.append(f"- {ENGINE_LABEL[eng]}: run {r['status']} — no comparison ({r.get('error', '')[:200]})")
                 continue
-            lines.append(f"- {ENGINE_LABEL[eng]} − SDBD (same base and N): Δφ_bulk = {_fmt_diff(_diff(ref, r, 'phi_bulk'))}, "
+            lines.append(f"- {ENGINE_LABEL[eng]} − SDBD (N = {n}, same base): Δφ_bulk = {_fmt_diff(_diff(ref, r, 'phi_bulk'))}, "
                          f"ΔZ/sphere = {_fmt_diff(_diff(ref, r, 'z_sphere'), 3)}, "
                          f"ΔZ/body = {_fmt_diff(_diff(ref, r, 'z_body'), 3)}"
                          + (f", ΔS_vert = {_fmt_diff(_diff(ref, r, 'S_vertical'), 3)}"
@@ -397,20 +403,20 @@ def write_report(out, results, summary, comparison=None):
         add("| engine | scene | μ | μ_roll | insertion | φ_bulk | φ − φ_SDBD | Z/sphere | run time | status |")
         add("|---|---|---|---|---|---|---|---|---|---|")
         for (eng, sc), rs in sorted(sweeps.items()):
-            ref = matched.get(sc)
             for r in sorted(rs, key=lambda r: (r["task"]["params"]["insertion"], r["task"]["params"]["friction"],
                                                r["task"]["params"]["rolling_friction"])):
                 p = r["task"]["params"]
+                ref = matched.get((sc, r["task"]["scene"]["count"]))
                 d = _diff(ref, r, "phi_bulk") if (ref is not None and _ok(r)) else None
                 add(f"| {ENGINE_LABEL[eng]} | {sc} | {p['friction']:g} | {p['rolling_friction']:g} | {p['insertion']} | "
                     f"{_fmt(_v(r, 'phi_bulk'), _e(r, 'phi_bulk'))} | {_fmt_diff(d)} | "
                     f"{_fmt(_v(r, 'z_sphere'), _e(r, 'z_sphere'), 3)} | {_t(r.get('wall_time'))} | {r['status']} |")
         add("")
-        base = {sc: dem.get((sc, eng)) for (eng, sc) in sweeps}
         for (eng, sc), rs in sorted(sweeps.items()):
             ok = [r for r in rs if _ok(r)]
-            ref = matched.get(sc)
-            b = dem.get((sc, eng))
+            n = rs[0]["task"]["scene"]["count"]
+            ref = matched.get((sc, n))
+            b = dem.get((sc, eng, n))
             if ok and ref is not None:
                 best = min(ok, key=lambda r: abs(_v(r, "phi_bulk") - _v(ref, "phi_bulk")))
                 p = best["task"]["params"]
@@ -557,12 +563,12 @@ def _limit_section(main, matched, dem):
                  "must be 6 for every shape. Measured Z/body (largest SDBD bed of each scene): "
                  + ", ".join(f"{sc} {_fmt(v, e)}" for sc, v, e in zb) + ". DEM beds are not bound to this: "
                  + ", ".join(f"{ENGINE_LABEL[e]} {sc} Z/body {_v(r, 'z_body'):.2f} ± {_e(r, 'z_body'):.2f}"
-                             for (sc, e), r in dem.items() if _ok(r) and _v(r, "z_body") is not None) + ".\n")
+                             for (sc, e, n), r in dem.items() if _ok(r) and _v(r, "z_body") is not None) + ".\n")
     dphi = []
-    for (sc, e), r in dem.items():
-        ref = matched.get(sc)
+    for (sc, e, n), r in dem.items():
+        ref = matched.get((sc, n))
         if ref is not None and _ok(r) and _ok(ref):
-            dphi.append((sc, e, _diff(ref, r, "phi_bulk")))
+            dphi.append((f"{sc} (N = {n})", e, _diff(ref, r, "phi_bulk")))
     if dphi:
         L.append("**P2 — no sliding, no inertia: looser than DEM, and more so for elongated bodies.** A SDBD body "
                  "stops at the first stable position on its way down; a DEM body with finite friction can still "
@@ -576,7 +582,7 @@ def _limit_section(main, matched, dem):
                      + (": prediction confirmed." if np.mean(rod) > np.mean(sph) > 0 else
                         ": prediction NOT confirmed by these runs."))
         L.append("\n")
-    sv = [(sc, e, r) for (sc, e), r in dem.items() if _ok(r) and _v(r, "S_vertical") is not None]
+    sv = [(sc, e, r) for (sc, e, n), r in dem.items() if _ok(r) and _v(r, "S_vertical") is not None]
     if sv:
         L.append("**P3 — frozen once stable: orientation order.** In SDBD a rod keeps the orientation in which it "
                  "first becomes stable (often resting on two pivots, tilted); in DEM rods keep sliding and "
@@ -584,14 +590,14 @@ def _limit_section(main, matched, dem):
                  "DEM than in SDBD. Measured: ")
         parts = []
         for sc, e, r in sv:
-            ref = matched.get(sc)
+            ref = matched.get((sc, r["task"]["scene"]["count"]))
             if ref is not None and _v(ref, "S_vertical") is not None:
                 d = _diff(ref, r, "S_vertical")
-                parts.append(f"{sc}: SDBD {_fmt(_v(ref, 'S_vertical'), _e(ref, 'S_vertical'), 3)}, "
+                parts.append(f"{sc} (N = {r['task']['scene']['count']}): SDBD {_fmt(_v(ref, 'S_vertical'), _e(ref, 'S_vertical'), 3)}, "
                              f"{ENGINE_LABEL[e]} {_fmt(_v(r, 'S_vertical'), _e(r, 'S_vertical'), 3)} "
                              f"(Δ {_fmt_diff(d, 3)}, {_verdict(d)})")
         L.append("; ".join(parts) + ".\n")
-    zs = [(sc, e, r) for (sc, e), r in dem.items() if _ok(r) and sc.startswith("sphere")]
+    zs = [(f"{sc} (N = {n})", e, r) for (sc, e, n), r in dem.items() if _ok(r) and sc.startswith("sphere")]
     if zs:
         L.append("**P4 — spheres: Z = 6 in SDBD against Z < 6 in frictional DEM.** SDBD spheres are isostatic "
                  "with infinite friction (Z = 6.00, spec); frictional DEM beds are hypostatic-to-isostatic "
