@@ -1,0 +1,420 @@
+"""Motion kernels (``sdbd/_kernels/motion.py``): velocities, contact rates, motion building and
+the selection rule, against brute-force twins in ``tests/naive.py``.
+
+The naive selection enumerates the candidate motions of the model (spec section 3), applies
+each one to the body for two finite steps (1e-5 and 1e-3 of the fastest point's travel) and
+classifies every decisive quantity (the height of ``c``, the gap of every non-kept contact)
+by Richardson extrapolation: first order when ``|rate| >= 1e-6``, second order (sign of the
+curvature, ``|κ| >= 1e-3``) when ``|rate| <= 1e-7``, undecided otherwise. The kernel decides
+at ``1e-9``; the band in between is where a finite test cannot agree with a first-order one,
+and candidates falling in it make the example "ambiguous": only the kernel's own choice is
+then checked (it must not be a motion the naive test rejects).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import assume, event, given, settings
+from hypothesis import strategies as st
+
+import naive
+from sdbd._kernels import motion as MO
+from sdbd._kernels import rng as RNG
+
+TOL = 1e-9
+TRIAL = 0.01
+MARGIN = 1e-4
+EX = 150
+
+coord = st.floats(-2.0, 2.0, allow_nan=False, allow_infinity=False)
+
+
+@st.composite
+def unit(draw, zmin=-1.0):
+    v = np.array([draw(coord), draw(coord), draw(coord)])
+    n = np.linalg.norm(v)
+    assume(n > 0.1)
+    v = v / n
+    assume(v[2] >= zmin)
+    return v
+
+
+class Body:
+    """A body with exactly touching contacts, in both the kernel's flat arrays and the naive
+    twin's lists."""
+
+    def __init__(self, c, P, A, contacts):
+        self.c = np.asarray(c, float)
+        self.P = np.asarray(P, float)
+        self.A = np.asarray(A, float)
+        self.m = len(A)
+        self.contacts = contacts  # [(i, ("s", q, b)) | (i, ("w", m, h))]
+        fpos, frad, walls = [], [], []
+        ck_sphere, ck_other = [], []
+        for i, ob in contacts:
+            ck_sphere.append(i)
+            if ob[0] == "s":
+                key = next((j for j, q in enumerate(fpos) if np.array_equal(q, ob[1]) and frad[j] == ob[2]), None)
+                if key is None:
+                    fpos.append(np.asarray(ob[1], float))
+                    frad.append(ob[2])
+                    key = len(fpos) - 1
+                ck_other.append(key)
+            else:
+                key = next((w for w, row in enumerate(walls) if np.array_equal(row, [*ob[1], ob[2]])), None)
+                if key is None:
+                    walls.append([*ob[1], ob[2]])
+                    key = len(walls) - 1
+                ck_other.append(-1 - key)
+        self.fpos = np.array(fpos, float).reshape(-1, 3)
+        self.frad = np.array(frad, float)
+        self.walls = np.array(walls, float).reshape(-1, 4)
+        nk = len(contacts)
+        self.nk = nk
+        self.ck_sphere = np.array(ck_sphere, np.int64)
+        self.ck_other = np.array(ck_other, np.int64)
+        self.ck_sx = np.zeros(nk)
+        self.ck_sy = np.zeros(nk)
+        groups, g_other = [], []
+        for o in self.ck_other:
+            if o not in g_other:
+                g_other.append(o)
+            groups.append(g_other.index(o))
+        self.ck_group = np.array(groups, np.int64)
+        self.g_other = np.array(g_other, np.int64)
+        self.ng = len(g_other)
+        self.g_sx = np.zeros(self.ng)
+        self.g_sy = np.zeros(self.ng)
+        self.bscale = float(np.max(np.linalg.norm(self.P - self.c, axis=1) + self.A))
+
+    def select(self, seed=0):
+        counters = np.zeros(MO.N_COUNTERS, np.int64)
+        st_ = RNG.stream(seed, 0, 0)
+        kind, g1, g2, mv = MO.select(self.c, self.P, self.A, self.m, self.ck_sphere, self.ck_other, self.ck_sx,
+                                     self.ck_sy, self.ck_group, self.nk, self.g_other, self.g_sx, self.g_sy,
+                                     self.ng, self.fpos, self.frad, self.walls, self.bscale, TOL, TOL, TRIAL,
+                                     st_, counters)
+        return int(kind), int(g1), int(g2), np.array(mv, float), counters
+
+    def naive_groups(self):
+        return [int(g) for g in self.ck_group]
+
+    def judge(self, mo):
+        return naive.judge(mo, self.c, self.P, self.A, self.contacts, self.naive_groups())
+
+
+@st.composite
+def bodies(draw, max_pivots=4):
+    m = draw(st.integers(1, 4))
+    c = np.array([draw(coord), draw(coord), draw(st.floats(2.0, 4.0))])
+    P = np.array([c + (np.array([draw(coord), draw(coord), draw(coord)]) * 0.6 if i else 0.0) for i in range(m)])
+    A = np.array([draw(st.floats(0.3, 0.7)) for _ in range(m)])
+    # the centre of mass need not be a sphere centre
+    c = c + np.array([draw(coord), draw(coord), draw(coord)]) * 0.2
+    npiv = draw(st.integers(0, max_pivots))
+    contacts = []
+    for _ in range(npiv):
+        i = draw(st.integers(0, m - 1))
+        if draw(st.integers(0, 4)) < 4:
+            n = draw(unit(zmin=-1.0))
+            if n[2] > 0.3:
+                n = n * np.array([1, 1, -1])  # supports mostly from below
+            b = draw(st.floats(0.3, 1.0))
+            q = P[i] + (A[i] + b) * n
+            contacts.append((i, ("s", q, b)))
+            j = (i + 1) % m
+            if draw(st.integers(0, 9)) == 0 and m > 1 and all(k != j for k, _ in contacts):
+                # a second body sphere on the same fixed sphere (same pivot)
+                dirn = P[j] - q
+                P[j] = q + dirn / np.linalg.norm(dirn) * (A[j] + b)
+                contacts.append((j, ("s", q, b)))
+        else:
+            mm = draw(unit(zmin=-0.2))
+            h = float(mm @ P[i] - A[i])
+            contacts.append((i, ("w", mm, h)))
+    return Body(c, P, A, contacts)
+
+
+@st.composite
+def pockets(draw):
+    """A body resting on three supports from below spread in azimuth (stable or not depending
+    on where c is), sometimes with a wall contact too."""
+    m = draw(st.integers(1, 3))
+    c0 = np.array([draw(coord), draw(coord), 3.0])
+    P = np.array([c0 + (np.array([draw(coord), draw(coord), draw(coord) * 0.3]) * 0.5 if i else 0.0)
+                  for i in range(m)])
+    A = np.array([draw(st.floats(0.3, 0.7)) for _ in range(m)])
+    phi0 = draw(st.floats(0, 2 * math.pi))
+    contacts = []
+    for k in range(3):
+        i = draw(st.integers(0, m - 1))
+        phi = phi0 + 2 * math.pi * k / 3 + draw(st.floats(-0.5, 0.5))
+        nz = -draw(st.floats(0.3, 0.95))
+        n = np.array([math.cos(phi) * math.sqrt(1 - nz * nz), math.sin(phi) * math.sqrt(1 - nz * nz), nz])
+        b = draw(st.floats(0.3, 1.0))
+        contacts.append((i, ("s", P[i] + (A[i] + b) * n, b)))
+    if draw(st.booleans()):
+        i = draw(st.integers(0, m - 1))
+        mm = draw(unit(zmin=-0.2))
+        contacts.append((i, ("w", mm, float(mm @ P[i] - A[i]))))
+    c = P.mean(axis=0) + np.array([draw(coord), draw(coord), draw(coord)]) * 0.1
+    return Body(c, P, A, contacts)
+
+
+def _kernel_motion(kind, g1, g2, mv):
+    return naive.Motion(kind, g1, g2, mv[0] != 0.0, mv[1:4], mv[4:7], "kernel")
+
+
+# ------------------------------------------------------------------ velocity and rates
+@settings(max_examples=EX)
+@given(body=bodies(max_pivots=3), kind_pick=st.integers(0, 20))
+def test_velocity_and_contact_rates_are_derivatives(body, kind_pick):
+    """``velocity`` and ``contact_rates`` are the first and second derivatives of the actual
+    positions and gaps along ``displace`` (finite differences with h = 1e-4: truncation error
+    ~h² ≈ 1e-8, round-off ~eps/h² ≈ 2e-8 for the second derivative)."""
+    cands = []
+    for kind in range(6):
+        for g1 in range(-1, body.ng):
+            for g2 in range(-1, body.ng):
+                cands.append((kind, g1, g2))
+    valid = []
+    for kind, g1, g2 in cands:
+        if kind == 0 and (g1, g2) == (-1, -1):
+            valid.append((kind, g1, g2))
+        elif kind in (1, 4) and g1 >= 0 and g2 == -1 and ((body.g_other[g1] >= 0) == (kind == 1)):
+            valid.append((kind, g1, g2))
+        elif kind in (2, 3, 5) and 0 <= g1 < g2 and MO.pair_kind(g1, g2, body.g_other)[0] == kind:
+            valid.append(MO.pair_kind(g1, g2, body.g_other))
+    kind, g1, g2 = valid[kind_pick % len(valid)]
+    ok, mv = MO.build_motion(kind, g1, g2, body.g_other, body.g_sx, body.g_sy, body.fpos, body.walls, body.c,
+                             body.P, body.A, body.m, TOL, RNG.stream(1, 2, 3))
+    assume(ok)
+    mv = np.array(mv, float)
+    h = 1e-4
+    rref = mv[7] if mv[0] else 1.0
+    for x in [body.c, *body.P]:
+        v = np.array(MO.velocity(mv, *x))
+        xp = np.array(MO.displace(mv, h, *x))
+        xm = np.array(MO.displace(mv, -h, *x))
+        np.testing.assert_allclose(v[:3], (xp - xm) / (2 * h) / rref, atol=1e-7)
+        np.testing.assert_allclose(v[3:], (xp - 2 * x + xm) / h**2 / rref**2, atol=1e-6)
+        # the motion is rigid: a rotation by ``step`` moves x as naive.rotate does
+        if mv[0]:
+            np.testing.assert_allclose(xp, naive.rotate(x, mv[4:7], mv[1:4], h), atol=1e-13)
+    for k in range(body.nk):
+        i = body.ck_sphere[k]
+        gaps = [MO.contact_gap(k, body.P, body.A, body.ck_sphere, body.ck_other, body.ck_sx, body.ck_sy, body.fpos,
+                               body.frad, body.walls, *MO.displace(mv, s, *body.P[i])) for s in (-h, 0.0, h)]
+        r1, r2 = MO.contact_rates(mv, k, body.P, body.A, body.ck_sphere, body.ck_other, body.ck_sx, body.ck_sy,
+                                  body.fpos, body.frad, body.walls, body.bscale)
+        assert abs(gaps[1]) < 1e-12
+        scale2 = 1.0 / rref if mv[0] else body.bscale
+        assert abs(r1 - (gaps[2] - gaps[0]) / (2 * h) / rref) < 1e-7
+        assert abs(r2 - (gaps[2] - 2 * gaps[1] + gaps[0]) / h**2 * scale2) < 1e-5 * (1 + scale2)
+
+
+# ------------------------------------------------------------------------ build_motion
+@settings(max_examples=EX)
+@given(body=bodies(max_pivots=4))
+def test_build_motion_table(body):
+    """Every motion keeps its pivots' contacts closed, has the axis of the model's table and
+    (when its sense is decided to first order) lowers ``c``."""
+    ez = np.array([0.0, 0.0, 1.0])
+    for g1 in range(-1, body.ng):
+        for g2 in range(g1 + 1, body.ng) if g1 >= 0 else [-1]:
+            if g1 < 0:
+                kind, a, b = 0, -1, -1
+            elif g2 < 0:
+                kind, a, b = (1 if body.g_other[g1] >= 0 else 4), g1, -1
+            else:
+                kind, a, b = MO.pair_kind(g1, g2, body.g_other)
+            if True:
+                ok, mv = MO.build_motion(kind, a, b, body.g_other, body.g_sx, body.g_sy, body.fpos, body.walls,
+                                         body.c, body.P, body.A, body.m, TOL, RNG.stream(0, 0, 0))
+                if not ok:
+                    continue
+                mv = np.array(mv, float)
+                u = mv[1:4]
+                assert abs(np.linalg.norm(u) - 1) < 1e-12
+                mo = _kernel_motion(kind, a, b, mv)
+                if kind == 1:
+                    s = body.fpos[body.g_other[a]]
+                    assert abs(u[2]) == 0.0 and np.allclose(mv[4:7], s)
+                    if not mv[8]:
+                        assert abs(np.dot(u, body.c - s)) < 1e-12 * (1 + np.linalg.norm(body.c - s))
+                elif kind == 2:
+                    s1, s2 = body.fpos[body.g_other[a]], body.fpos[body.g_other[b]]
+                    assert abs(abs(np.dot(u, (s2 - s1) / np.linalg.norm(s2 - s1))) - 1) < 1e-12
+                elif kind == 3:
+                    m = body.walls[-1 - body.g_other[b], :3]
+                    assert abs(abs(np.dot(u, m)) - 1) < 1e-12
+                elif kind == 4:
+                    m = body.walls[-1 - body.g_other[a], :3]
+                    assert abs(np.dot(u, m)) < 1e-12 and u[2] < 0
+                elif kind == 5:
+                    m1, m2 = body.walls[-1 - body.g_other[a], :3], body.walls[-1 - body.g_other[b], :3]
+                    assert abs(np.dot(u, m1)) < 1e-12 and abs(np.dot(u, m2)) < 1e-12 and u[2] <= 0
+                # kept contacts stay closed under a finite step of the motion
+                step = 0.05 if mv[0] else 0.05 * body.bscale
+                for k in range(body.nk):
+                    if body.ck_group[k] in (a, b):
+                        i = body.ck_sphere[k]
+                        g = naive.contact_gap(body.P, body.A, i, body.contacts[k][1], mo.apply(body.P[i], step))
+                        assert abs(g) < 1e-12
+                # the sense lowers c (first order), unless it was drawn (a tie)
+                if not mv[8] and kind != 0:
+                    dz = mo.apply(body.c, 1e-6)[2] - body.c[2]
+                    assert dz <= 1e-15 * (1 + abs(body.c[2])) or kind in (4, 5)
+                    if kind in (4, 5):
+                        assert u[2] <= 0
+
+
+# ----------------------------------------------------------------------- select (rule)
+@settings(max_examples=2 * EX)
+@given(body=st.one_of(bodies(max_pivots=4), pockets()), seed=st.integers(0, 3))
+def test_select_matches_naive_rule(body, seed):
+    best, verdicts, pivots, groups = naive.select(body.c, body.P, body.A, body.contacts)
+    kind, g1, g2, mv, counters = body.select(seed)
+    ambiguous = any(v["allowed"] is None or "degenerate" in mo.label for mo, v in verdicts)
+    allowed = sorted((v["steep"], i) for i, (mo, v) in enumerate(verdicts) if v["allowed"])
+    if kind >= 0:
+        # the kernel's choice is a motion the finite test allows (or cannot decide)
+        v = body.judge(_kernel_motion(kind, g1, g2, mv))
+        assert v["allowed"] is not False, (kind, g1, g2, v)
+    if any(v["order"] == "second" for mo, v in verdicts):
+        event("a candidate decided at second order")
+    if ambiguous:
+        event("ambiguous candidate: only the kernel's choice checked")
+        return
+    if any("other sense" in mo.label and v["allowed"] for mo, v in verdicts):
+        # a sense tie (c in the vertical plane of the axis) where one sense is allowed: the
+        # kernel draws one sense and gives up if it is blocked -- the engine bug of
+        # test_tied_sense_blocked_on_one_side_still_moves (xfail); not re-asserted here
+        event("tied sense with an allowed side (known engine bug)")
+        return
+    if not allowed:
+        event("stable")
+        assert kind == -1, (kind, g1, g2, mv)
+        return
+    event("moving")
+    assert kind >= 0, verdicts
+    steep_k = body.judge(_kernel_motion(kind, g1, g2, mv))["steep"]
+    # the kernel takes the steepest allowed motion (its steepness equals the naive best)
+    assert steep_k <= allowed[0][0] + 1e-6, (steep_k, allowed[0][0])
+    if len(allowed) == 1 or allowed[1][0] > allowed[0][0] + MARGIN:
+        mo = verdicts[allowed[0][1]][0]
+        assert (kind, {g1, g2} - {-1}) == (mo.kind, {mo.g1, mo.g2} - {-1}), (kind, g1, g2, mo)
+
+
+def test_free_fall_is_chosen_without_contacts():
+    b = Body([0, 0, 3.0], [[0, 0, 3.0]], [0.5], [])
+    kind, g1, g2, mv, _ = b.select()
+    assert kind == 0 and np.allclose(mv[1:4], [0, 0, -1])
+
+
+def test_single_pivot_swing_and_pocket():
+    # one sphere on one fixed sphere, off-centre: swing about it
+    q = np.array([0.0, 0.0, 0.0])
+    n = np.array([0.3, 0.1, -1.0])
+    n /= np.linalg.norm(n)
+    p = q - n * 1.0
+    b = Body(p, [p], [0.5], [(0, ("s", q, 0.5))])
+    kind, g1, g2, mv, _ = b.select()
+    assert kind == 1 and g1 == 0
+    # on three spheres with c above the triangle: stable
+    s = [np.array([math.cos(a), math.sin(a), 0.0]) * 0.6 for a in (0.0, 2.1, 4.2)]
+    p = np.array([0.0, 0.0, math.sqrt(1 - 0.36)])
+    b = Body(p, [p], [0.5], [(0, ("s", x, 0.5)) for x in s])
+    assert b.select()[0] == -1
+    # the same three spheres with c outside the triangle's vertical prism: it moves
+    p2 = p + np.array([-0.5, 0.0, 0.0])
+    ss = [p2 + (x - p2) / np.linalg.norm(x - p2) * 1.0 for x in s]
+    b = Body(p2, [p2], [0.5], [(0, ("s", x, 0.5)) for x in ss])
+    assert b.select()[0] >= 0
+
+
+def test_hanging_below_one_pivot_is_stable():
+    # c straight below the pivot: no swing lowers c (build_motion refuses kind 1)
+    q = np.array([0.0, 0.0, 5.0])
+    P = np.array([[0.0, 0.0, 6.0], [1.5, 0.0, 3.0], [-1.5, 0.0, 3.0]])
+    c = P.mean(axis=0)
+    assert c[2] < q[2]
+    b = Body(c, P, [0.5, 0.5, 0.5], [(0, ("s", q, 0.5))])
+    assert b.select()[0] == -1
+
+
+def _groove_against_wall():
+    """A sphere on two fixed spheres whose centres are, like its own, in the plane x = 0.5,
+    touching the wall x = 0: c is exactly above the groove axis (both senses equal to first
+    order) and one sense pushes into the wall."""
+    s1, s2 = np.array([0.5, 4.5, 0.5]), np.array([0.5, 5.5, 0.5])
+    p = np.array([0.5, 5.0, 0.5 + math.sqrt(0.75)])
+    return Body(p, [p], [0.5], [(0, ("s", s1, 0.5)), (0, ("s", s2, 0.5)), (0, ("w", np.array([1.0, 0, 0]), 0.0))])
+
+
+def _corner_on_top():
+    """A sphere on top of a fixed sphere in the corner of the walls x = 0 and y = 0: every
+    horizontal swing is equally steep (c exactly above the pivot); the ones away from both
+    walls are allowed."""
+    s = np.array([0.5, 0.5, 0.5])
+    p = np.array([0.5, 0.5, 1.5])
+    return Body(p, [p], [0.5], [(0, ("s", s, 0.5)), (0, ("w", np.array([1.0, 0, 0]), 0.0)),
+                                (0, ("w", np.array([0.0, 1.0, 0]), 0.0))])
+
+
+def test_degenerate_choices_are_allowed_motions():
+    """Where the axis or sense is a tie, whatever the kernel draws must be an allowed motion."""
+    for make in (_groove_against_wall, _corner_on_top):
+        b = make()
+        for seed in range(16):
+            kind, g1, g2, mv, counters = b.select(seed)
+            if kind >= 0:
+                v = b.judge(_kernel_motion(kind, g1, g2, mv))
+                assert v["allowed"] is True, (make.__name__, seed, kind, mv, v)
+
+
+@pytest.mark.xfail(strict=True, reason="engine bug: a tied rotation sense/axis is drawn once; when the drawn "
+                                       "sense is blocked by a contact the motion is rejected instead of trying "
+                                       "the other sense (build_motion kinds 1-3 + evaluate): bodies freeze on "
+                                       "a groove or pivot next to a wall")
+@pytest.mark.parametrize("make", [_groove_against_wall, _corner_on_top])
+def test_tied_sense_blocked_on_one_side_still_moves(make):
+    b = make()
+    best, verdicts, _, _ = naive.select(b.c, b.P, b.A, b.contacts)
+    assert best is not None  # the naive rule finds an allowed motion (away from the wall(s))
+    frozen = [seed for seed in range(16) if b.select(seed)[0] < 0]
+    assert frozen == [], f"frozen for rng streams {frozen}"
+
+
+def test_select_is_deterministic_per_stream():
+    b = _corner_on_top()
+    for seed in range(4):
+        r1, r2 = b.select(seed), b.select(seed)
+        assert r1[:3] == r2[:3] and np.array_equal(r1[3], r2[3])
+
+
+def test_select_py_func_agrees():
+    """The plain-Python ``select`` (``.py_func``) makes the same choice as the jitted one."""
+    rng = np.random.default_rng(5)
+    sel = naive.pyfunc(MO.select)
+    n = 0
+    for _ in range(60):
+        m = 1
+        p = rng.uniform(-1, 1, 3) + [0, 0, 3]
+        contacts = []
+        for _ in range(rng.integers(0, 4)):
+            nn = rng.normal(size=3)
+            nn[2] = -abs(nn[2])
+            nn /= np.linalg.norm(nn)
+            contacts.append((0, ("s", p + nn, 0.5)))
+        b = Body(p, [p], [0.5], contacts)
+        args = (b.c, b.P, b.A, b.m, b.ck_sphere, b.ck_other, b.ck_sx, b.ck_sy, b.ck_group, b.nk, b.g_other, b.g_sx,
+                b.g_sy, b.ng, b.fpos, b.frad, b.walls, b.bscale, TOL, TOL, TRIAL)
+        r1 = MO.select(*args, RNG.stream(0, 0, 0), np.zeros(MO.N_COUNTERS, np.int64))
+        r2 = sel(*args, RNG.stream(0, 0, 0), np.zeros(MO.N_COUNTERS, np.int64))
+        assert r1[:3] == r2[:3]
+        np.testing.assert_allclose(np.array(r1[3], float), np.array(r2[3], float), rtol=0, atol=1e-14)
+        n += m
+    assert n == 60
