@@ -92,6 +92,23 @@ def _axis_range(lo, hi, origin, h, n, periodic):
 
 
 @njit(cache=True, nogil=True)
+def wrap_index(ii, n, periodic, length):
+    """Wrapped cell index ``ii % n`` and image shift ``((ii - iw) // n) * length`` of the unwrapped
+    cell index ``ii`` (``0.0`` shift on a non-periodic axis), without integer division in the
+    common cases (a division costs more than the rest of a cell visit)."""
+    if periodic:
+        if 0 <= ii < n:
+            return ii, 0 * length
+        if -n <= ii < 0:
+            return ii + n, -1 * length
+        if n <= ii < 2 * n:
+            return ii - n, 1 * length
+        iw = ii % n
+        return iw, ((ii - iw) // n) * length
+    return ii, 0.0
+
+
+@njit(cache=True, nogil=True)
 def gather(gi, gf, head, nxt, xlo, xhi, ylo, yhi, zlo, zhi, out_idx, out_sx, out_sy, start):
     """Append to ``out_*`` (from position ``start``) every fixed sphere whose centre lies in a
     cell overlapping the box, with the periodic shift of the image met. Returns the new count,
@@ -109,19 +126,9 @@ def gather(gi, gf, head, nxt, xlo, xhi, ylo, yhi, zlo, zhi, out_idx, out_sx, out
     cap = out_idx.shape[0]
     for k in range(k0, k1 + 1):
         for jj in range(j0, j1 + 1):
-            if gi[4]:
-                jw = jj % ny
-                sy = ((jj - jw) // ny) * gf[7]
-            else:
-                jw = jj
-                sy = 0.0
+            jw, sy = wrap_index(jj, ny, gi[4] != 0, gf[7])
             for ii in range(i0, i1 + 1):
-                if gi[3]:
-                    iw = ii % nx
-                    sx = ((ii - iw) // nx) * gf[6]
-                else:
-                    iw = ii
-                    sx = 0.0
+                iw, sx = wrap_index(ii, nx, gi[3] != 0, gf[6])
                 s = head[(k * ny + jw) * nx + iw]
                 while s >= 0:
                     if n >= cap:
@@ -146,9 +153,9 @@ def column_top(gi, gf, col_top, xlo, xhi, ylo, yhi):
         j0, j1 = 0, ny - 1
     top = -np.inf
     for jj in range(j0, j1 + 1):
-        jw = jj % ny if gi[4] else jj
+        jw, _ = wrap_index(jj, ny, gi[4] != 0, gf[7])
         for ii in range(i0, i1 + 1):
-            iw = ii % nx if gi[3] else ii
+            iw, _ = wrap_index(ii, nx, gi[3] != 0, gf[6])
             t = col_top[jw * nx + iw]
             if t > top:
                 top = t
