@@ -344,25 +344,31 @@ def _to_packing_spheres(scene: Scene, state: _State, t_setup: float, t_run: floa
     f0 = state.n_fixed0
     nf = int(state.nfix[0])
     n = scene.count
-    pos = state.fpos[f0:nf].copy()
-    rad = state.frad[f0:nf].copy()
+    # views where possible: Packing copies every array it is given
+    pos = state.fpos[f0:nf]
+    rad = state.frad[f0:nf]
     body = np.arange(n, dtype=np.int64)
-    body_tpl = state.body_tpl.astype(np.int64) if len(state.body_tpl) else np.zeros(n, dtype=np.int64)
-    body_scale = state.body_scale.copy() if len(state.body_scale) else np.ones(n)
+    body_tpl = state.body_tpl if len(state.body_tpl) else np.zeros(n, dtype=np.int64)
+    body_scale = state.body_scale if len(state.body_scale) else np.ones(n)
     quat = np.zeros((n, 4))
     quat[:, 0] = 1.0
-    coff = state.contact_off.astype(np.int64)
+    coff = state.contact_off
     nc = int(coff[-1])
-    other = state.contact_other[:nc].astype(np.int64)
+    other = state.contact_other[:nc]
     csph = np.repeat(body, np.diff(coff))
-    kind = np.where(other < 0, CONTACT_WALL, np.where(other < f0, CONTACT_FIXED, CONTACT_SPHERE))
-    index = np.where(other < 0, -1 - other, np.where(other < f0, other, other - f0))
+    kind = np.full(nc, CONTACT_SPHERE, dtype=np.int64)
+    kind[other < f0] = CONTACT_FIXED
+    kind[other < 0] = CONTACT_WALL
+    index = other.astype(np.int64)
+    index[other >= f0] -= f0
+    wall = other < 0
+    index[wall] = -1 - index[wall]
     counters = {name: int(v) for name, v in zip(motion.COUNTER_NAMES, state.counters)}
     meta = {
         "scene": scene.to_dict(), "counters": counters, "run_seconds": t_run, "setup_seconds": t_setup,
         "engine_bytes": state.nbytes(), "overlap_bound": OVERLAP_BOUND, "kernel": "spheres",
     }
-    return Packing(pos, rad, body, body_tpl, pos.copy(), quat, scene.base,
+    return Packing(pos, rad, body, body_tpl, pos, quat, scene.base,
                    scene.periodic, state.templates, body_scale=body_scale, walls=scene.wall_array(),
                    fixed_centers=scene.fixed_centers, fixed_radii=scene.fixed_radii,
                    contact_offset=coff, contact_sphere=csph, contact_kind=kind,
