@@ -183,7 +183,7 @@ def _sweep_figure(out, sweeps, refs):
             if not _ok(r):
                 ax.annotate(r["status"], (xi, ax.get_ylim()[0]), fontsize=7, color="red")
         ref = refs.get((scene, rs[0]["task"]["scene"]["count"]))
-        if ref is not None:
+        if ref is not None and _ok(ref) and _v(ref, "phi_bulk") is not None:
             v, s = _v(ref, "phi_bulk"), _e(ref, "phi_bulk")
             ax.axhspan(v - s, v + s, color=ENGINE_COLORS["sdbd"], alpha=0.25)
             ax.axhline(v, color=ENGINE_COLORS["sdbd"], label=f"SDBD, same base and N: {v:.4f} ± {s:.4f}")
@@ -236,6 +236,8 @@ def _stiffness_figure(out, stiff):
 
 # ---------------------------------------------------------------------------------- text
 def _diff(a, b, m):
+    if a is None or b is None:
+        return None
     va, vb = _v(a, m), _v(b, m)
     if va is None or vb is None:
         return None
@@ -417,7 +419,8 @@ def write_report(out, results, summary, comparison=None):
             n = rs[0]["task"]["scene"]["count"]
             ref = matched.get((sc, n))
             b = dem.get((sc, eng, n))
-            if ok and ref is not None:
+            ok = [r for r in ok if _v(r, "phi_bulk") is not None]
+            if ok and ref is not None and _ok(ref) and _v(ref, "phi_bulk") is not None:
                 best = min(ok, key=lambda r: abs(_v(r, "phi_bulk") - _v(ref, "phi_bulk")))
                 p = best["task"]["params"]
                 add(f"- {ENGINE_LABEL[eng]} {sc}: closest to SDBD is μ = {p['friction']:g}, μ_roll = "
@@ -591,7 +594,7 @@ def _limit_section(main, matched, dem):
         parts = []
         for sc, e, r in sv:
             ref = matched.get((sc, r["task"]["scene"]["count"]))
-            if ref is not None and _v(ref, "S_vertical") is not None:
+            if ref is not None and _ok(ref) and _v(ref, "S_vertical") is not None:
                 d = _diff(ref, r, "S_vertical")
                 parts.append(f"{sc} (N = {r['task']['scene']['count']}): SDBD {_fmt(_v(ref, 'S_vertical'), _e(ref, 'S_vertical'), 3)}, "
                              f"{ENGINE_LABEL[e]} {_fmt(_v(r, 'S_vertical'), _e(r, 'S_vertical'), 3)} "
