@@ -210,7 +210,12 @@ def _stiffness_figure(out, stiff):
         E = [r["task"]["params"]["E"] for r in ok]
         mk = "o-" if scene.startswith("sphere") else "s--"
         lab = f"{ENGINE_LABEL[eng]} {scene}"
-        ax[0].loglog(E, [r["wall_time"] for r in ok], mk, color=ENGINE_COLORS[eng], label=lab)
+        ax[0].loglog(E, [r["wall_time"] for r in ok], mk, color=ENGINE_COLORS[eng], label=f"{lab}: wall time")
+        ax0b = getattr(ax[0], "_steps_axis", None) or ax[0].twinx()
+        ax[0]._steps_axis = ax0b
+        ax0b.loglog(E, [r["run"].get("steps") or np.nan for r in ok], mk, color=ENGINE_COLORS[eng], alpha=0.45,
+                    mfc="none", label=f"{lab}: steps")
+        ax0b.set_ylabel("time steps (open markers; machine-independent cost)")
         ax[1].loglog(E, [r["run"].get("overlap_max") or np.nan for r in ok], mk, color=ENGINE_COLORS[eng],
                      label=lab)
         ax[2].errorbar(E, [_v(r, "phi_bulk") for r in ok], yerr=[_e(r, "phi_bulk") for r in ok], fmt=mk,
