@@ -112,6 +112,11 @@ class VerifyReport:
     n_bad_recorded : int
         Support contacts recorded by the engine (``contact_*`` arrays) whose gap, measured
         here, is not within ``contact_tol`` (or which overlap beyond the bound).
+    n_duplicate_recorded : int
+        Recorded support contacts that repeat an earlier entry of the same body (same body
+        sphere, same obstacle). Book-keeping only (not part of :attr:`ok`); not counted when a
+        periodic length is below four sphere radii, where two images of one sphere can both
+        touch a body sphere.
     pivot_histogram : dict
         Number of bodies by number of pivots.
     settings : dict
@@ -136,6 +141,7 @@ class VerifyReport:
     n_sticky: int
     n_degenerate: int
     n_bad_recorded: int
+    n_duplicate_recorded: int = 0
     pivot_histogram: dict = field(default_factory=dict)
     settings: dict = field(default_factory=dict)
 
@@ -156,6 +162,7 @@ class VerifyReport:
             "n_few_supports": self.n_few_supports, "few_support_ids": list(self.few_support_ids[:20]),
             "n_walls_only": self.n_walls_only, "n_sticky": self.n_sticky,
             "n_degenerate": self.n_degenerate, "n_bad_recorded": self.n_bad_recorded,
+            "n_duplicate_recorded": self.n_duplicate_recorded,
             "pivot_histogram": {str(k): v for k, v in sorted(self.pivot_histogram.items())},
             **self.settings,
         }
@@ -452,6 +459,7 @@ def check_packing(packing, *, overlap_bound: float = 2e-8, contact_tol: float = 
 
     # ---------------------------------------------------------------- recorded contacts
     n_bad_rec = _check_recorded(p, X, R, B, Y, YF, FR, W, box, per, contact_tol, overlap_bound)
+    n_dup_rec = _duplicate_recorded(p, box, per, max(rmax, rmax_f))
 
     # ---------------------------------------------------------------- contacts per body
     c_bb = gap_bb <= contact_tol * R[qi]
@@ -486,7 +494,8 @@ def check_packing(packing, *, overlap_bound: float = 2e-8, contact_tol: float = 
         unstable_ids=tuple(unstable), unstable_motions=motions, n_marginal=len(marginal),
         marginal_ids=tuple(marginal), n_few_supports=len(few), few_support_ids=tuple(few),
         n_walls_only=n_walls_only, n_sticky=n_sticky, n_degenerate=n_degenerate,
-        n_bad_recorded=n_bad_rec, pivot_histogram=hist, settings={"overlap_bound": overlap_bound, **settings})
+        n_bad_recorded=n_bad_rec, n_duplicate_recorded=n_dup_rec, pivot_histogram=hist,
+        settings={"overlap_bound": overlap_bound, **settings})
 
 
 _KEY_SPAN = 2001  # image multiples -1000..1000 per axis
@@ -502,6 +511,19 @@ def _sphere_key(src: np.ndarray, shift_vec: np.ndarray, box, per) -> np.ndarray:
         ky = np.rint(shift_vec[:, 1] / box[1]).astype(np.int64)
     half = _KEY_SPAN // 2
     return (src.astype(np.int64) * _KEY_SPAN + (kx + half)) * _KEY_SPAN + (ky + half)
+
+
+def _duplicate_recorded(p, box, per, rmax) -> int:
+    """Recorded contacts repeating an earlier entry of the same body."""
+    if len(p.contact_kind) == 0:
+        return 0
+    for a in (0, 1):
+        if per[a] and box[a] < 4.0 * rmax:
+            return 0  # two images of one sphere may both touch: entries are not unique
+    body = np.repeat(np.arange(p.n_bodies), np.diff(np.asarray(p.contact_offset)))
+    rows = np.column_stack([body, np.asarray(p.contact_sphere), np.asarray(p.contact_kind),
+                            np.asarray(p.contact_index)])
+    return int(len(rows) - len(np.unique(rows, axis=0)))
 
 
 def _check_recorded(p, X, R, B, Y, YF, FR, W, box, per, contact_tol, overlap_bound) -> int:
