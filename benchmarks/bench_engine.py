@@ -104,6 +104,42 @@ def run_case(shape: str, n_spheres: int, seed: int, repeat: int, tenths: bool = 
     }
 
 
+def check_fast_path(seed: int) -> bool:
+    """The single-sphere kernel must give the general kernel's packing bit for bit (everything but
+    the orientation of a sphere, reported as the identity): compare them on several scenes."""
+    sp = sdbd.parse_shape("sphere")
+    fl = sdbd.rough_floor((8, 8), seed=seed)
+    lattice = [(0.5 + i, 0.5 + j) for j in range(8) for i in range(8)]
+    xy = np.array(lattice * 3 + [(1.0 + i, 0.5 + j) for j in range(8) for i in range(8)]
+                  + [(1.0 + i, 1.0 + j) for j in range(8) for i in range(8)], float)
+    cases = [
+        ("periodic 20x20", sdbd.Scene.periodic_box(sp, count=20000, base=(20, 20), seed=seed), {}),
+        ("cylinder", sdbd.Scene.cylinder_container(sp, count=1500, radius=5.0, height=12.0, seed=seed), {}),
+        ("sticky floor", sdbd.Scene.periodic_box(sp, count=3000, base=(8, 8), seed=seed, sticky_floor=True), {}),
+        ("rough floor", sdbd.Scene.periodic_box(sp, count=3000, base=(8, 8), seed=seed, fixed_centers=fl[0],
+                                                fixed_radii=fl[1]), {}),
+        ("lattice drops", sdbd.Scene.periodic_box(sp, count=len(xy) + 200, base=(8, 8), seed=seed), {"drop_xy": xy}),
+    ]
+    ok = True
+    for name, sc, kw in cases:
+        a = sdbd.deposit(sc, fast_path=False, **kw)
+        b = sdbd.deposit(sc, **kw)
+        A, B = a.to_arrays(), b.to_arrays()
+        bad = [k for k in A if k not in ("meta", "body_quat")
+               and not (A[k].shape == B[k].shape and np.array_equal(A[k], B[k]))]
+        if bad and set(bad) <= {"sphere_centers", "body_com"}:
+            # the one known difference: a centre that rounds onto the periodic boundary x = L is
+            # reported at L by the general kernel and at 0 by the fast one (the same point)
+            d = np.abs(A["sphere_centers"] - B["sphere_centers"])
+            if np.all(d[:, 2] == 0) and np.all((d[:, :2] == 0) | (d[:, :2] == np.array(sc.base)[None, :])):
+                bad = []
+        cd = {k: (v, b.meta["counters"][k]) for k, v in a.meta["counters"].items() if v != b.meta["counters"][k]}
+        same = not bad and not cd and b.meta.get("kernel") == "spheres"
+        ok &= same
+        print(f"check {name:>15}: {'identical' if same else f'DIFFERENT {bad} {cd}'}")
+    return ok
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--spheres", type=int, default=1_000_000, help="monodisperse sphere count (default 10^6)")
@@ -114,10 +150,15 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--repeat", type=int, default=2, help="runs per case (the fastest is reported)")
     ap.add_argument("--shapes", default="rod:4,spiky:3,cube:5")
+    ap.add_argument("--check", action="store_true",
+                    help="first check that the single-sphere kernel reproduces the general kernel bit for bit")
     args = ap.parse_args(argv)
     if args.ci:
         args.spheres, args.beds, args.repeat = 40_000, 10_000, 1
     print("machine:", machine_info())
+    if args.check and not check_fast_path(args.seed):
+        print("the single-sphere kernel does NOT reproduce the general kernel")
+        return 1
     print(f"seed {args.seed}; CPU time (process_time), best of {args.repeat}; base 20 x 20 periodic, floor")
     cases = [("sphere", args.spheres, args.repeat, TARGET_SPHERES_PER_S)]
     cases += [(s, args.beds, args.repeat, TARGET_SHAPES_PER_S) for s in args.shapes.split(",") if s]

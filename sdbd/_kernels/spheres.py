@@ -403,67 +403,93 @@ def run_spheres(k0, k1, seed, iparams, fparams, tpl_rad, tpl_cum, tpl_size_kind,
                                            px, py, pz, a, tol_steep, s)
                     if not ok:
                         continue
-                    # motion.evaluate
-                    vx, vy, vz, ax, ay, az = _vel(mv, cx, cy, cz)
-                    vn = math.sqrt(vx * vx + vy * vy + vz * vz)
+                    # motion.evaluate; a motion drawn from the stream (a tie of equally steep axes
+                    # or senses) that a contact blocks is retried with the other equally steep
+                    # choices in a fixed order (motion.select)
+                    n_alt = 1
+                    if mv[8] != 0.0:
+                        n_alt = 8 if kind == 1 else 2
+                    mv0 = mv
+                    allowed = False
+                    steep = 0.0
                     n2 = 0
                     n3 = 0
-                    allowed = True
-                    if vz < -tol_steep:
-                        steep = vz / vn
-                    elif vz <= tol_steep:
-                        sc = mv[7] if mv[0] != 0.0 else bscale
-                        if az * sc < -tol_steep:
-                            steep = -1e-300
-                            n2 += 1
+                    for k_alt in range(n_alt):
+                        if k_alt > 0:
+                            if kind == 1:
+                                ang = k_alt * (2.0 * math.pi / n_alt)
+                                ca, sa = math.cos(ang), math.sin(ang)
+                                mv = (1.0, mv0[1] * ca - mv0[2] * sa, mv0[1] * sa + mv0[2] * ca, 0.0, mv0[4], mv0[5],
+                                      mv0[6], mv0[7], 1.0)
+                            else:
+                                mv = (1.0, -mv0[1], -mv0[2], -mv0[3], mv0[4], mv0[5], mv0[6], mv0[7], 1.0)
+                        vx, vy, vz, ax, ay, az = _vel(mv, cx, cy, cz)
+                        vn = math.sqrt(vx * vx + vy * vy + vz * vz)
+                        n2 = 0
+                        n3 = 0
+                        allowed = True
+                        if vz < -tol_steep:
+                            steep = vz / vn
+                        elif vz <= tol_steep:
+                            sc = mv[7] if mv[0] != 0.0 else bscale
+                            if az * sc < -tol_steep:
+                                steep = -1e-300
+                                n2 += 1
+                            else:
+                                allowed = False
                         else:
                             allowed = False
-                    else:
-                        allowed = False
+                        if not allowed:
+                            continue
+                        # a motion that cannot replace the best one needs no contact tests (a drawn
+                        # one does: whether it is blocked decides whether the others are tried)
+                        if n_alt == 1 and not (steep < best_steep - tol_steep or
+                                               (best_kind < 0 and steep < best_steep)):
+                            allowed = False
+                            break
+                        step = trial if mv[0] != 0.0 else trial * bscale
+                        pvx, pvy, pvz, pax, pay, paz = _vel(mv, px, py, pz)
+                        for kk in range(nk):
+                            g = ck_group[kk]
+                            if g == ga or g == gb:
+                                continue
+                            j = ck_other[kk]
+                            if j >= 0:
+                                r1, r2 = _rates_sphere(mv, px, py, pz, fpos[j, 0], fpos[j, 1], fpos[j, 2], ck_sx[kk],
+                                                       ck_sy[kk], bscale, pvx, pvy, pvz, pax, pay, paz)
+                            else:
+                                w = -1 - j
+                                r1, r2 = _rates_wall(mv, walls[w, 0], walls[w, 1], walls[w, 2], bscale,
+                                                     pvx, pvy, pvz, pax, pay, paz)
+                            if r1 > tol_rate:
+                                continue
+                            if r1 < -tol_rate:
+                                allowed = False
+                                break
+                            if r2 > tol_rate:
+                                n2 += 1
+                                continue
+                            if r2 < -tol_rate:
+                                allowed = False
+                                break
+                            x, y, z = _disp(mv, step, px, py, pz)
+                            if j >= 0:
+                                qx, qy, qz = fpos[j, 0] + ck_sx[kk], fpos[j, 1] + ck_sy[kk], fpos[j, 2]
+                                before = _gap_sphere(px, py, pz, qx, qy, qz, a, frad[j])
+                                after = _gap_sphere(x, y, z, qx, qy, qz, a, frad[j])
+                            else:
+                                w = -1 - j
+                                before = walls[w, 0] * px + walls[w, 1] * py + walls[w, 2] * pz - walls[w, 3] - a
+                                after = walls[w, 0] * x + walls[w, 1] * y + walls[w, 2] * z - walls[w, 3] - a
+                            if after > before:
+                                n3 += 1
+                                continue
+                            allowed = False
+                            break
+                        if allowed:
+                            break
                     if not allowed:
                         continue
-                    # a motion that cannot replace the best one needs no contact tests
-                    if not (steep < best_steep - tol_steep or (best_kind < 0 and steep < best_steep)):
-                        continue
-                    step = trial if mv[0] != 0.0 else trial * bscale
-                    pvx, pvy, pvz, pax, pay, paz = _vel(mv, px, py, pz)
-                    for kk in range(nk):
-                        g = ck_group[kk]
-                        if g == ga or g == gb:
-                            continue
-                        j = ck_other[kk]
-                        if j >= 0:
-                            r1, r2 = _rates_sphere(mv, px, py, pz, fpos[j, 0], fpos[j, 1], fpos[j, 2], ck_sx[kk],
-                                                   ck_sy[kk], bscale, pvx, pvy, pvz, pax, pay, paz)
-                        else:
-                            w = -1 - j
-                            r1, r2 = _rates_wall(mv, walls[w, 0], walls[w, 1], walls[w, 2], bscale,
-                                                 pvx, pvy, pvz, pax, pay, paz)
-                        if r1 > tol_rate:
-                            continue
-                        if r1 < -tol_rate:
-                            allowed = False
-                            break
-                        if r2 > tol_rate:
-                            n2 += 1
-                            continue
-                        if r2 < -tol_rate:
-                            allowed = False
-                            break
-                        x, y, z = _disp(mv, step, px, py, pz)
-                        if j >= 0:
-                            qx, qy, qz = fpos[j, 0] + ck_sx[kk], fpos[j, 1] + ck_sy[kk], fpos[j, 2]
-                            before = _gap_sphere(px, py, pz, qx, qy, qz, a, frad[j])
-                            after = _gap_sphere(x, y, z, qx, qy, qz, a, frad[j])
-                        else:
-                            w = -1 - j
-                            before = walls[w, 0] * px + walls[w, 1] * py + walls[w, 2] * pz - walls[w, 3] - a
-                            after = walls[w, 0] * x + walls[w, 1] * y + walls[w, 2] * z - walls[w, 3] - a
-                        if after > before:
-                            n3 += 1
-                            continue
-                        allowed = False
-                        break
                     if allowed and (steep < best_steep - tol_steep or (best_kind < 0 and steep < best_steep)):
                         best_kind, bg1, bg2, best_mv, best_steep = kind, ga, gb, mv, steep
                         best_n2, best_n3 = n2, n3
