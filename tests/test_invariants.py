@@ -68,10 +68,10 @@ def test_bed_invariants(name):
     assert rep.n_bodies == p.n_bodies and rep.n_contacts >= p.n_bodies
 
 
-@pytest.mark.xfail(strict=True, reason="engine bug: tied rotation sense drawn once (see test_scenes / "
-                                       "test_kernels_motion): spheres against the walls of a box freeze perched on a "
-                                       "groove or pivot whose axis lies in the wall's plane")
 def test_walled_box_spheres():
+    """Spheres against the walls of a box sit exactly in the walls' planes: grooves and pivots
+    whose axis lies in a wall plane (a sense tie) are common. 4 of these 1500 bodies froze
+    perched before the engine retried the blocked tie sense."""
     p, rep = deposit_and_check(Scene.walled_box(S("sphere"), 1500, (8, 8), seed=3))
     assert_ok(p, rep)
 

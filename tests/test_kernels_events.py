@@ -234,10 +234,6 @@ def _released(body, kind, g1, g2, mv, theta):
 def test_rotation_limit_is_no_later_than_the_first_release(body, seed):
     kind, g1, g2, mv, counters = body.select(seed)
     assume(kind in (1, 2, 3) and mv[8] == 0.0)
-    if kind == 3:
-        # rotating about minus the wall normal hits the engine bug shown by
-        # test_wall_release_uses_the_motion_sense (xfail): checked there, not here
-        assume(np.dot(mv[1:4], body.walls[-1 - body.g_other[g2], :3]) > 0)
     event(f"kind {kind}")
     lim, ev = EV.rotation_limit(kind, g1, g2, mv, body.c, body.P, body.ck_sphere, body.ck_group, body.nk,
                                 body.g_other, body.g_sx, body.g_sy, body.fpos, body.walls, 1e-7)
@@ -290,10 +286,7 @@ def test_sphere_and_wall_case_is_what_it_claims():
     assert _released(body, kind, g1, g2, mv, math.atan(2.5) + 1e-3)
 
 
-@pytest.mark.xfail(strict=True, reason="engine bug: events.rotation_limit (kind 3) calls wall_release_angle with "
-                                       "the wall normal as rotation axis, but build_motion may rotate about minus "
-                                       "the normal; the release of the wall contact is then computed for the "
-                                       "opposite sense and missed")
+
 def test_wall_release_uses_the_motion_sense():
     body = _sphere_and_wall_against_sense()
     kind, g1, g2, mv, _ = body.select(0)

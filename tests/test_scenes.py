@@ -240,13 +240,13 @@ def test_deposit_needs_a_scene():
         sdbd.deposit({"count": 3})
 
 
-# ------------------------------------------------------------- known engine bugs (xfail)
-@pytest.mark.xfail(strict=True, reason="engine bug: a tied rotation sense (c exactly above the axis through a "
-                                       "sphere pivot and a wall, or through two sphere pivots) is drawn once from "
-                                       "the body's stream; when the drawn sense pushes into a wall the motion is "
-                                       "rejected, the other sense is never tried and the body freezes perched")
+# ------------------------------------------------ degenerate cases (engine bugs found here)
 @pytest.mark.parametrize("scene_kind", ["corner", "groove"])
 def test_tied_sense_next_to_a_wall_does_not_freeze_the_body(scene_kind):
+    """c exactly above the axis through a sphere pivot and a wall (corner) or through two sphere
+    pivots (groove), both senses equally steep, one of them blocked by the wall. Until the
+    engine retried the other sense, the drawn sense was rejected for half the seeds and the
+    body froze perched (found by the independent check in a walled box)."""
     perched = []
     for seed in range(10):
         if scene_kind == "corner":
@@ -287,3 +287,46 @@ def test_release_coinciding_with_a_sphere_contact():
     sc = Scene.periodic_box(SPHERE, 1, (20, 20), fixed_centers=fc, fixed_radii=[0.5] * 6)
     p, rep = run(sc, [[18.625867782122427, 4.25853579749737]])
     assert rep.max_overlap < 2e-8
+
+
+@pytest.mark.xfail(strict=True, raises=ZeroDivisionError,
+                   reason="engine bug: two fixed spheres at the same centre (a duplicated boundary row) are reached "
+                          "at the same event and become two pivot groups at one point; build_motion (kind 2) then "
+                          "normalises the zero axis s2 - s1 and numba raises ZeroDivisionError. Expected: a "
+                          "ValueError from Scene naming the duplicate, or one pivot")
+def test_duplicated_fixed_sphere():
+    try:
+        sc = Scene.periodic_box(SPHERE, 1, (10, 10), fixed_centers=[[5, 5, 0.5], [5, 5, 0.5]], fixed_radii=[0.5, 0.5])
+    except ValueError as exc:
+        assert "duplicate" in str(exc)
+        return
+    p, _ = run(sc, [[5.2, 5.0]])
+    np.testing.assert_allclose(p.body_com[0], [6.0, 5.0, 0.5], atol=1e-9)
+
+
+@pytest.mark.xfail(strict=True, reason="engine bug: grid._axis_range clamps only i0 >= 0 and i1 <= n-1 on open "
+                                       "axes, while grid.insert (cell_x/cell_y) clamps spheres beyond the grid into "
+                                       "the edge cells; a query box entirely beyond the grid gets an empty cell "
+                                       "range, so bodies there are never found again and later bodies fall "
+                                       "through them")
+@pytest.mark.parametrize("fast", [True, False])
+def test_bodies_beyond_the_grid_are_still_obstacles(fast):
+    # open base [0, 2]^2 without side walls: the grid spans x in [-1, 3]; drop two spheres at
+    # x = 5 and 5.2: the second must land on the first and roll off it (to x = 6.2 - ... )
+    sc = Scene(SPHERE, 2, (2, 2), periodic=(False, False))
+    p = sdbd.deposit(sc, drop_xy=[[5.0, 1.0], [5.2, 1.0]], fast_path=fast)
+    rep = check_packing(p)
+    # expected: second sphere on the floor touching the first at (6, 1, 0.5); got (5.2, 1, 0.5),
+    # an overlap of 1.6 radii
+    np.testing.assert_allclose(p.body_com[1], [6.0, 1.0, 0.5], atol=1e-9)
+    assert rep.ok, rep.summary()
+
+
+@pytest.mark.xfail(strict=True, reason="engine bug (grid._axis_range, see above): a pile on an open base spreads "
+                                       "beyond the grid and later spheres fall through the ones there (overlaps of "
+                                       "up to 2 radii; with 500 spheres even a ZeroDivisionError from two pivots "
+                                       "at one point)")
+def test_open_base_pile():
+    p = sdbd.deposit(Scene(SPHERE, 200, (4, 4), periodic=(False, False), seed=1))
+    rep = check_packing(p)
+    assert rep.ok, rep.summary()
