@@ -223,23 +223,27 @@ def pivot_release_angle(c, p, s1, s2, u, theta_max):
     return first_crossing(pivot_release_rate(c, p, s1, s2, u), theta_max, +1)
 
 
-def wall_release_rate(c, p, s, m):
+def wall_release_rate(c, p, s, m, u=None):
+    """Swing-about-``s`` opening rate of the wall contact (normal ``m``) along the rotation
+    about the axis ``u`` through ``s`` (default ``u = m``; the motion may use ``-m``)."""
     s, m = np.asarray(s, float), np.asarray(m, float)
+    u = m if u is None else np.asarray(u, float)
 
     def rate(t):
         t = np.asarray(t, float)
-        ct, pt = rotate(c, s, m, np.atleast_1d(t)), rotate(p, s, m, np.atleast_1d(t))
+        ct, pt = rotate(c, s, u, np.atleast_1d(t)), rotate(p, s, u, np.atleast_1d(t))
         r = swing_opening_rate(ct, pt, s, lambda x: x @ m)
         return r if t.ndim else float(r[0])
 
     return rate
 
 
-def wall_release_angle(c, p, s, m, theta_max):
-    """Twin of ``geometry.wall_release_angle``: rotating about the wall normal ``m`` through
-    ``s``, the first angle at which the swing about ``s`` starts to open the wall contact of the
+def wall_release_angle(c, p, s, m, theta_max, u=None):
+    """Twin of ``geometry.wall_release_angle`` (and, with ``u``, of
+    ``wall_release_angle_about``): rotating about the wall normal (``u = ±m``) through ``s``,
+    the first angle at which the swing about ``s`` starts to open the wall contact of the
     sphere at ``p`` (finite-difference rate of ``m·p`` crossing upward)."""
-    return first_crossing(wall_release_rate(c, p, s, m), theta_max, +1)
+    return first_crossing(wall_release_rate(c, p, s, m, u), theta_max, +1)
 
 
 def direction_release_rate(p, s, d, u, h=1e-6):

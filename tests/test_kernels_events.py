@@ -369,3 +369,33 @@ def test_random_quaternions_are_uniform_on_so3():
     # and the rotation angle has density (1 - cos θ)/π: mean angle π/2 + 2/π
     ang = 2 * np.arccos(np.clip(np.abs(q[:, 0]), 0, 1))
     assert abs(ang.mean() - (math.pi / 2 + 2 / math.pi)) < 0.02
+
+
+# ------------------------------------------------------------------- the loops as Python
+import warnings  # noqa: E402
+
+import sdbd  # noqa: E402
+from sdbd._kernels import loop as LOOP  # noqa: E402
+from sdbd._kernels import spheres as SPH  # noqa: E402
+
+
+@pytest.mark.parametrize("shape, fast", [("sphere", True), ("sphere", False), ("rod:3", False)])
+def test_deposition_loops_run_as_plain_python(monkeypatch, shape, fast):
+    """``loop.run`` and ``spheres.run_spheres`` executed as plain Python (``.py_func``; the
+    helpers they call stay compiled) build the same bed as the compiled loops. Under
+    ``NUMBA_DISABLE_JIT=1`` both sides are Python and this covers the loops' source."""
+    if fast and hasattr(SPH.run_spheres, "py_func"):
+        pytest.skip("run_spheres keeps its random stream in a uint64 scalar, which crosses the jit "
+                    "boundary as a Python int: only meaningful with NUMBA_DISABLE_JIT=1")
+    fc, fr = sdbd.rough_floor((6, 6), seed=1)
+    sc = sdbd.Scene.periodic_box(sdbd.parse_shape(shape), 25, (6, 6), seed=3, fixed_centers=fc, fixed_radii=fr)
+    ref = sdbd.deposit(sc, fast_path=fast)
+    monkeypatch.setattr(LOOP, "run", naive.pyfunc(LOOP.run))
+    monkeypatch.setattr(SPH, "run_spheres", naive.pyfunc(SPH.run_spheres))
+    with warnings.catch_warnings():
+        # the counter-based streams wrap uint64 on purpose; numpy scalars warn about it
+        warnings.simplefilter("ignore", RuntimeWarning)
+        got = sdbd.deposit(sc, fast_path=fast)
+    np.testing.assert_allclose(got.sphere_centers, ref.sphere_centers, rtol=0, atol=1e-12)
+    assert np.array_equal(got.contact_index, ref.contact_index)
+    assert got.meta["counters"] == ref.meta["counters"]

@@ -339,6 +339,24 @@ def test_wall_release_angle(c, p, s, m, tm):
 
 
 @settings(max_examples=EX)
+@given(c=vec, p=vec, s=vec, m=unit(), tm=theta_max)
+def test_wall_release_angle_about_minus_the_normal(c, p, s, m, tm):
+    """The rotation of a (sphere pivot, wall) motion may be about ``-m`` (the sense lowering
+    ``c``); ``wall_release_angle_about`` takes that axis."""
+    f = getattr(G, "wall_release_angle_about", None)
+    if f is None:
+        pytest.skip("no geometry.wall_release_angle_about in this engine version")
+    assume(_min_horizontal(c, s, m) > 0.05)
+    rate = naive.wall_release_rate(c, p, s, m, -m)
+    assume(abs(rate(0.0)) > 1e-6)
+    tk = f(*c, *p, *s, *m, *(-m), tm)
+    tn = naive.wall_release_angle(c, p, s, m, tm, u=-m)
+    check_root(tk, tn, rate, tm, tol=1e-7, direction=+1, angle_tol=1e-6, slope_min=1e-2)
+    # about +m it is wall_release_angle
+    assert f(*c, *p, *s, *m, *m, tm) == G.wall_release_angle(*c, *p, *s, *m, tm)
+
+
+@settings(max_examples=EX)
 @given(p=vec, s=vec, d=unit(), u=unit(), tm=theta_max)
 def test_direction_release_angle(p, s, d, u, tm):
     assume(np.linalg.norm(np.cross(u, p - s)) > 0.05)
