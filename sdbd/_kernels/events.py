@@ -14,7 +14,7 @@ from numba import njit
 
 from .geometry import (INF, TWO_PI, bottom_angle, decompose, direction_release_angle, height_crossing_angle,
                        pivot_release_angle, plane_contact_angle, plane_contact_distance, sphere_contact_angle,
-                       sphere_contact_distance, wall_release_angle)
+                       sphere_contact_distance, wall_release_angle_about)
 from .grid import gather
 from .motion import C_CANDIDATES, C_WINDOWS, pivot_position
 
@@ -70,8 +70,8 @@ def rotation_limit(kind, g1, g2, mv, c, P, ck_sphere, ck_group, nk, g_other, g_s
             w = -1 - g_other[g2]
             if g == g2:
                 # the swing about the sphere pivot starts to open the wall contact
-                t = wall_release_angle(c[0], c[1], c[2], px, py, pz, s1x, s1y, s1z,
-                                       walls[w, 0], walls[w, 1], walls[w, 2], lim)
+                t = wall_release_angle_about(c[0], c[1], c[2], px, py, pz, s1x, s1y, s1z,
+                                             walls[w, 0], walls[w, 1], walls[w, 2], ux, uy, uz, lim)
             else:
                 # the slide along the wall starts to open the sphere contact
                 mx, my, mz = walls[w, 0], walls[w, 1], walls[w, 2]

@@ -146,17 +146,24 @@ def pivot_release_angle(cx, cy, cz, px, py, pz, s1x, s1y, s1z, s2x, s2y, s2z, ux
 
 @njit(cache=True, nogil=True)
 def wall_release_angle(cx, cy, cz, px, py, pz, sx, sy, sz, mx, my, mz, theta_max):
+    """:func:`wall_release_angle_about` for the rotation about ``+m``."""
+    return wall_release_angle_about(cx, cy, cz, px, py, pz, sx, sy, sz, mx, my, mz, mx, my, mz, theta_max)
+
+
+@njit(cache=True, nogil=True)
+def wall_release_angle_about(cx, cy, cz, px, py, pz, sx, sy, sz, mx, my, mz, ux, uy, uz, theta_max):
     """Rotating about the axis ``m`` (a wall normal) through the sphere pivot ``s``: the angle at
     which the single-pivot swing about ``s`` starts to open the contact of the sphere centred at
     ``p`` with the wall. The opening rate is proportional to ``(m·c') r'_z - m_z (c'·r')``
     (``c' = c - s``, ``r' = p - s``), the limit of :func:`pivot_release_angle` for a pivot at
-    infinity in direction ``-m``."""
+    infinity in direction ``-m``. The rotation is about the unit axis ``u = ±m`` (the sense
+    that lowers ``c``)."""
     cpx, cpy, cpz = cx - sx, cy - sy, cz - sz
     rx, ry, rz = px - sx, py - sy, pz - sz
     mc = mx * cpx + my * cpy + mz * cpz
     cr = cpx * rx + cpy * ry + cpz * rz
-    par, q0, q1, q2, w0, w1, w2 = decompose(px, py, pz, sx, sy, sz, mx, my, mz)
-    return first_upcrossing(mc * q2, mc * w2, mc * par * mz - mz * cr, theta_max)
+    par, q0, q1, q2, w0, w1, w2 = decompose(px, py, pz, sx, sy, sz, ux, uy, uz)
+    return first_upcrossing(mc * q2, mc * w2, mc * par * uz - mz * cr, theta_max)
 
 
 @njit(cache=True, nogil=True)

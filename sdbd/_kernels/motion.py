@@ -291,6 +291,24 @@ def select(c, P, A, m, ck_sphere, ck_other, ck_sx, ck_sy, ck_group, nk, g_other,
             continue
         allowed, steep, n2, n3 = evaluate(mv, a, b, c, P, A, ck_sphere, ck_other, ck_sx, ck_sy, ck_group,
                                           nk, fpos, frad, walls, bscale, tol_rate, tol_steep, trial)
+        if not allowed and mv[8] != 0.0:
+            # a tie drawn from the stream (equally steep axes or senses) that another contact
+            # blocks: the other equally steep choices are tried in a fixed order, so the body
+            # leaves the unstable equilibrium wherever it can
+            n_alt = 8 if kind == 1 else 2
+            for k_alt in range(1, n_alt):
+                if kind == 1:
+                    ang = k_alt * (2.0 * math.pi / n_alt)
+                    ca, sa = math.cos(ang), math.sin(ang)
+                    alt = (1.0, mv[1] * ca - mv[2] * sa, mv[1] * sa + mv[2] * ca, 0.0, mv[4], mv[5], mv[6], mv[7],
+                           1.0)
+                else:
+                    alt = (1.0, -mv[1], -mv[2], -mv[3], mv[4], mv[5], mv[6], mv[7], 1.0)
+                allowed, steep, n2, n3 = evaluate(alt, a, b, c, P, A, ck_sphere, ck_other, ck_sx, ck_sy, ck_group,
+                                                  nk, fpos, frad, walls, bscale, tol_rate, tol_steep, trial)
+                if allowed:
+                    mv = alt
+                    break
         # candidates come with fewer kept pivots first; one with more replaces one with fewer
         # only if it is steeper beyond the tolerance: at a release the freed motion and the
         # constrained one are tangent (equally steep) and the freed one must win
