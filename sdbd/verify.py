@@ -360,7 +360,7 @@ def check_rigidity(packing, tol: float = 1e-9) -> RigidityReport:
     return RigidityReport(float(np.max(err)), float(np.max(rerr)), float(np.max(qn)), len(ids), ids, tol)
 
 
-def check_packing(packing, *, overlap_bound: float = 2e-8, contact_tol: float = 1e-7,
+def check_packing(packing, *, overlap_bound: float = 2e-8, contact_tol: float | None = None,
                   trial: float = 1e-5) -> VerifyReport:
     """Independently check overlaps and the stability of every body of a packing.
 
@@ -370,8 +370,13 @@ def check_packing(packing, *, overlap_bound: float = 2e-8, contact_tol: float = 
         A finished bed (any engine; the stability test is meaningful for SDBD beds).
     overlap_bound : float
         Allowed overlap relative to the smaller radius of the pair (spec: 2e-8).
-    contact_tol : float
+    contact_tol : float, optional
         A body sphere of radius ``a`` touches an obstacle when the gap is ``<= contact_tol · a``.
+        Default: the engine's own touch tolerance from ``meta["scene"]["tolerances"]["touch"]``
+        (1e-9), else 1e-7. The candidate motions of the model are defined by the contacts, so
+        a looser tolerance than the engine's admits pivots the engine rightly did not have
+        (seen: rods frozen on three pivots with a fourth sphere 1.6e-9 away; the rotation about
+        that near pivot is then "allowed" for the checker only).
     trial : float
         Trial displacement of the fastest body point, relative to the body's bounding radius;
         every motion is also tried with ``trial / 10``.
@@ -385,6 +390,11 @@ def check_packing(packing, *, overlap_bound: float = 2e-8, contact_tol: float = 
     See the module docstring for the exact rules. The cost is one kd-tree pair search plus a
     small vectorised test per body (all its candidate motions × contacts × two steps at once).
     """
+    if contact_tol is None:
+        try:
+            contact_tol = float(packing.meta["scene"]["tolerances"]["touch"])
+        except (AttributeError, KeyError, TypeError):
+            contact_tol = 1e-7
     if not (overlap_bound > 0 and contact_tol > 0 and trial > 0):
         raise ValueError("overlap_bound, contact_tol and trial must be positive")
     p = packing
