@@ -422,6 +422,13 @@ class Scene:
             raise ValueError("fixed spheres contain NaN or inf")
         if np.any(r <= 0):
             raise ValueError(f"fixed sphere radii must be positive (smallest {r.min()!r})")
+        if len(c) > 1:
+            # two fixed spheres with one centre would be two pivots at one point (no axis)
+            _, first, counts = np.unique(c, axis=0, return_index=True, return_counts=True)
+            if np.any(counts > 1):
+                dup = c[first[np.argmax(counts > 1)]]
+                raise ValueError(f"fixed spheres contain a duplicate centre {dup.tolist()} "
+                                 f"({int(np.sum(counts[counts > 1]))} rows share centres)")
         c.flags.writeable = False
         r.flags.writeable = False
         return c, r

@@ -130,9 +130,6 @@ def test_saved_packing_checks_the_same(tmp_path):
     json.dumps(a)  # the summary is JSON-ready
 
 
-@pytest.mark.xfail(strict=True, reason="engine bug: a rotation that re-touches a current, non-kept contact (it "
-                                       "opened and closes again within the motion) records it twice: loop.run keeps "
-                                       "old contacts still touching AND appends the same contact from the ties")
 def test_recorded_support_contacts_are_unique():
     # 3000 spheres, seed 1: bodies 177, 2211, 2510, 2783, 2895 record one sphere twice
     # (body 177: [72, 118, 72, 23], the second 72 appended at event 12, a rotation about the

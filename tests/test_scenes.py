@@ -289,11 +289,6 @@ def test_release_coinciding_with_a_sphere_contact():
     assert rep.max_overlap < 2e-8
 
 
-@pytest.mark.xfail(strict=True, raises=ZeroDivisionError,
-                   reason="engine bug: two fixed spheres at the same centre (a duplicated boundary row) are reached "
-                          "at the same event and become two pivot groups at one point; build_motion (kind 2) then "
-                          "normalises the zero axis s2 - s1 and numba raises ZeroDivisionError. Expected: a "
-                          "ValueError from Scene naming the duplicate, or one pivot")
 def test_duplicated_fixed_sphere():
     try:
         sc = Scene.periodic_box(SPHERE, 1, (10, 10), fixed_centers=[[5, 5, 0.5], [5, 5, 0.5]], fixed_radii=[0.5, 0.5])
@@ -304,11 +299,6 @@ def test_duplicated_fixed_sphere():
     np.testing.assert_allclose(p.body_com[0], [6.0, 5.0, 0.5], atol=1e-9)
 
 
-@pytest.mark.xfail(strict=True, reason="engine bug: grid._axis_range clamps only i0 >= 0 and i1 <= n-1 on open "
-                                       "axes, while grid.insert (cell_x/cell_y) clamps spheres beyond the grid into "
-                                       "the edge cells; a query box entirely beyond the grid gets an empty cell "
-                                       "range, so bodies there are never found again and later bodies fall "
-                                       "through them")
 @pytest.mark.parametrize("fast", [True, False])
 def test_bodies_beyond_the_grid_are_still_obstacles(fast):
     # open base [0, 2]^2 without side walls: the grid spans x in [-1, 3]; drop two spheres at
@@ -322,10 +312,6 @@ def test_bodies_beyond_the_grid_are_still_obstacles(fast):
     assert rep.ok, rep.summary()
 
 
-@pytest.mark.xfail(strict=True, reason="engine bug (grid._axis_range, see above): a pile on an open base spreads "
-                                       "beyond the grid and later spheres fall through the ones there (overlaps of "
-                                       "up to 2 radii; with 500 spheres even a ZeroDivisionError from two pivots "
-                                       "at one point)")
 def test_open_base_pile():
     p = sdbd.deposit(Scene(SPHERE, 200, (4, 4), periodic=(False, False), seed=1))
     rep = check_packing(p)

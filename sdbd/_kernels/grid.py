@@ -84,10 +84,10 @@ def _axis_range(lo, hi, origin, h, n, periodic):
     i0 = int(math.floor((lo - origin) / h))
     i1 = int(math.floor((hi - origin) / h))
     if not periodic:
-        if i0 < 0:
-            i0 = 0
-        if i1 > n - 1:
-            i1 = n - 1
+        # spheres beyond an open edge are stored in the edge cells (``cell_x``/``cell_y``
+        # clamp), so a query beyond the edge must still visit them: clamp both ends
+        i0 = min(max(i0, 0), n - 1)
+        i1 = min(max(i1, 0), n - 1)
     return i0, i1
 
 

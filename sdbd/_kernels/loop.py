@@ -280,9 +280,19 @@ def run(k0, k1, seed, iparams, fparams, tpl_pts, tpl_rad, tpl_off, tpl_cum, tpl_
                                                                                           ck_sx[kk], ck_sy[kk])
                         n_new += 1
                 nk = n_new
+                n_old = nk
                 for qq in range(ntie):
                     if nk >= kcap:
                         return ST_TOO_MANY_CONTACTS, k
+                    # a contact that opened and closes again within the motion is still in the
+                    # list (its gap is within the touch tolerance): record it once
+                    dup = False
+                    for kk in range(n_old):
+                        if (ck_sphere[kk] == tie_i[qq] and ck_other[kk] == tie_j[qq] and ck_sx[kk] == tie_sx[qq]
+                                and ck_sy[kk] == tie_sy[qq]):
+                            dup = True
+                    if dup:
+                        continue
                     ck_sphere[nk], ck_other[nk], ck_sx[nk], ck_sy[nk] = tie_i[qq], tie_j[qq], tie_sx[qq], tie_sy[qq]
                     i = tie_i[qq]
                     gap = contact_gap(nk, P, A, ck_sphere, ck_other, ck_sx, ck_sy, fpos, frad, walls,

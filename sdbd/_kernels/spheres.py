@@ -753,11 +753,20 @@ def run_spheres(k0, k1, seed, iparams, fparams, tpl_rad, tpl_cum, tpl_size_kind,
                         ck_other[n_new], ck_sx[n_new], ck_sy[n_new] = j, ck_sx[kk], ck_sy[kk]
                         n_new += 1
                 nk = n_new
+                n_old = nk
                 for qq in range(ntie):
                     if nk >= kcap:
                         return ST_TOO_MANY_CONTACTS, k
                     j = int(ties[qq, 0])
                     tsx, tsy = ties[qq, 1], ties[qq, 2]
+                    # a contact that opened and closes again within the motion is still in the
+                    # list (its gap is within the touch tolerance): record it once
+                    dup = False
+                    for kk in range(n_old):
+                        if ck_other[kk] == j and ck_sx[kk] == tsx and ck_sy[kk] == tsy:
+                            dup = True
+                    if dup:
+                        continue
                     ck_other[nk], ck_sx[nk], ck_sy[nk] = j, tsx, tsy
                     if j >= 0:
                         gap = _gap_sphere(px, py, pz, fpos[j, 0] + tsx, fpos[j, 1] + tsy, fpos[j, 2], a, frad[j])
