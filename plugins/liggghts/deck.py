@@ -39,6 +39,8 @@ DUMP_FILE = "final.dump"
 
 #: LIGGGHTS refuses Young's moduli below this in SI units unless ``soft_particles yes``.
 SOFT_LIMIT = 5.0e6
+#: ... and above this unless ``hard_particles yes`` ("youngsModulus <= 1e9 required for SI units").
+HARD_LIMIT = 1.0e9
 
 
 def next_prime(n: int) -> int:
@@ -114,6 +116,8 @@ def build_deck(scene, settings: DEMSettings | None = None) -> tuple[str, dict]:
     add("neigh_modify delay 0")
     if mat.youngs_modulus < SOFT_LIMIT:
         add(f"soft_particles yes   # E = {mat.youngs_modulus:g} Pa is below LIGGGHTS' {SOFT_LIMIT:g} Pa limit")
+    if mat.youngs_modulus > HARD_LIMIT:
+        add(f"hard_particles yes   # E = {mat.youngs_modulus:g} Pa is above LIGGGHTS' {HARD_LIMIT:g} Pa limit")
     # ------------------------------------------------------------------ material
     add("# material (scene.material, identical for every atom type)")
     add(f"fix m_E all property/global youngsModulus peratomtype {' '.join([_g(mat.youngs_modulus)] * n_types)}")
