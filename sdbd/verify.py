@@ -37,20 +37,26 @@ walls ``m1, m2``       translation along ``±(m1 × m2)``
 
 Each motion keeps the contacts of its pivots exactly closed by construction (rotations about
 an axis through a sphere centre, rotations about a wall normal and translations inside a wall
-plane do not change those gaps). The motion is applied with two step sizes, ``trial`` and
-``trial / 10`` (the fastest point of the body moves ``step · L`` with ``L`` the body's
-bounding radius). At a step it *works* when the centre of mass goes down by more than
-``eta · step · L`` and no other contact's gap shrinks by more than ``eta · step · L``
-(``eta = 1e-9``, the same relative level as the model's rate tolerance). The displacements
-are evaluated cancellation free (``cos θ - 1 = -2 sin²(θ/2)``; gap changes as
-``(2 d·Δ + |Δ|²) / (|d + Δ| + |d|)``), so round-off in the gap changes is ~1e-16 of the
-step and the test really resolves first *and* second order behaviour: a contact that is
-neutral to first order but closes to second order shrinks by ``~κ step²`` ≫ ``eta step``.
+plane do not change those gaps). The motion is then applied for finite steps (a
+translation moves the body ``step · L``, ``L`` its bounding radius; a rotation turns it by
+``step · L / r`` with ``r = max(|c - O|, max_i |p_i - O| + a_i)`` about the pivot ``O``, so
+that rates are per unit displacement of the fastest point, as in the model), evaluated without
+cancellation (``cos θ - 1 = -2 sin²(θ/2)``; gap changes as ``(2 d·Δ + |Δ|²) / (|d + Δ| + |d|)``),
+so the round-off of a change is ~1e-16 of the step itself:
 
-A motion is *allowed* when it works at both step sizes; a body is *unstable* when some
-motion is allowed. Motions that work at exactly one of the two steps are *marginal* (a
-first-order rate smaller in magnitude than ~``trial`` times the curvature: the finite test
-cannot resolve it) and are counted separately, not as failures.
+1. a first-order probe, ``step = 1e-10``: second-order terms (~1e-20) are far below the rate
+   tolerance ``eta = 1e-9`` (the model's own), so this is the model's first-order test by
+   finite differences. ``c`` rising, or a non-kept contact closing, faster than ``eta`` per
+   unit displacement rejects the motion; ``c`` falling or a contact opening faster accepts
+   that test;
+2. what is neutral to first order (within ``±eta``) is decided by two finite trials,
+   ``step = trial`` and ``trial / 10``: ``c`` must go down by more than ``eta · step · L`` and
+   no neutral contact may shrink by more than that (a contact that closes to second order
+   shrinks by ``~κ step²`` ≫ ``eta step``).
+
+A motion is *allowed* when it passes at both trial steps; a body is *unstable* when some
+motion is allowed. Motions that pass at exactly one of the two trial steps are *marginal*
+(counted, not failures).
 """
 from __future__ import annotations
 
@@ -68,6 +74,8 @@ ETA = 1e-9
 DEGENERATE_AXIS = 1e-12
 #: number of horizontal axes tried for a degenerate single-pivot swing
 N_DEGENERATE_AXES = 8
+#: the step (relative to the body size) of the first-order probe
+FIRST_ORDER_STEP = 1e-10
 
 
 # ----------------------------------------------------------------------------- reports
@@ -487,7 +495,7 @@ def check_packing(packing, *, overlap_bound: float = 2e-8, contact_tol: float | 
     if M:
         np.maximum.at(Lb, B, np.linalg.norm(X - com[B], axis=1) + R)
     floor_walls = np.array([w for w in range(NW) if tuple(W[w]) == (0.0, 0.0, 1.0, 0.0)], dtype=np.int64)
-    st = _stability(N, com, Lb, c_body, c_sph, c_q, c_key, c_wall, X, W, trial,
+    st = _stability(N, com, Lb, c_body, c_sph, c_q, c_key, c_wall, X, R, W, trial,
                     floor_walls if sticky else None, M, B)
     unstable = st["unstable"]
     motions = tuple(f"body {k}: {d}" for k, d in zip(unstable, st["desc"]))
@@ -582,8 +590,10 @@ def _expand(counts):
     return row, np.arange(int(counts.sum())) - start[row]
 
 
-def _stability(N, com, Lb, c_body, c_sph, c_q, c_key, c_wall, X, W, trial, floor_walls, M, B):
+def _stability(N, com, Lb, c_body, c_sph, c_q, c_key, c_wall, X, R, W, trial, floor_walls, M, B):
     """Vectorised finite-trial stability test of every body (see the module docstring)."""
+    s_order = np.argsort(B, kind="stable")
+    s_off = np.searchsorted(B[s_order], np.arange(N + 1))
     ez = np.array([0.0, 0.0, 1.0])
     order = np.lexsort((c_key, c_body))
     c_body, c_sph, c_q, c_key, c_wall = (a[order] for a in (c_body, c_sph, c_q, c_key, c_wall))
@@ -674,8 +684,18 @@ def _stability(N, com, Lb, c_body, c_sph, c_q, c_key, c_wall, X, W, trial, floor
     nc = len(cb)
     c = com[cb]
     L = Lb[cb]
-    # the fastest body point of a rotation is at most L + |c - O| from the axis
-    reach = np.where(crot, L + np.linalg.norm(c - cO, axis=1), 1.0)
+    # speed normalisation of a rotation (the model's): the largest distance of c or of a body
+    # sphere surface from the pivot point, max(|c - O|, max_i |p_i - O| + a_i)
+    reach = np.where(crot, np.linalg.norm(c - cO, axis=1), 1.0)
+    rot_idx = np.flatnonzero(crot)
+    if len(rot_idx):
+        b_of = cb[rot_idx]
+        row, pos = _expand(s_off[b_of + 1] - s_off[b_of])
+        sph = s_order[s_off[b_of][row] + pos]
+        far = np.linalg.norm(X[sph] - cO[rot_idx][row], axis=1) + R[sph]
+        rmax = np.zeros(len(rot_idx))
+        np.maximum.at(rmax, row, far)
+        reach[rot_idx] = np.maximum(reach[rot_idx], rmax)
 
     # ------------------------------------------------------------ candidate × contact pairs
     pc, pos = _expand(c_off[cb + 1] - c_off[cb])
@@ -688,22 +708,34 @@ def _stability(N, com, Lb, c_body, c_sph, c_q, c_key, c_wall, X, W, trial, floor
     dlen = np.linalg.norm(dvec, axis=1)
     mvec = np.where(is_w[:, None], W[np.maximum(c_wall[pk], 0), :3], 0.0) if len(W) else np.zeros_like(dvec)
 
-    works, steep = [], None
-    for step in (trial, trial / 10.0):
+    def changes(step):
+        """Change of c_z and of every (candidate, free contact) gap after ``step · L``."""
         s = step * L
         theta = np.where(crot, s / reach, 0.0)
         dc = np.where(crot[:, None], _rot_displacement(c, cO, cu, theta[:, None]), s[:, None] * cu)
-        if steep is None:
-            steep = dc[:, 2] / np.maximum(np.linalg.norm(dc, axis=1), 1e-300)
-        ok = dc[:, 2] < -ETA * s
         dp = np.where(crot[pc, None], _rot_displacement(p_sph, cO[pc], cu[pc], theta[pc, None]),
                       s[pc, None] * cu[pc])
         num = 2.0 * np.einsum("ij,ij->i", dvec, dp) + np.einsum("ij,ij->i", dp, dp)
         dg_s = num / (np.linalg.norm(dvec + dp, axis=1) + dlen)
         dg = np.where(is_w, np.einsum("ij,ij->i", mvec, dp), dg_s)
-        closes = dg < -ETA * s[pc]
-        ok &= np.bincount(pc[closes], minlength=nc) == 0
-        works.append(ok)
+        return s, dc, dg
+
+    # first-order probe: a step so small (1e-10 L) that second-order terms (~1e-20 L) are far
+    # below the rate tolerance: the model's first-order verdicts, by finite differences
+    s0, dc0, dg0 = changes(FIRST_ORDER_STEP)
+    rc = dc0[:, 2] / s0  # rate of c_z per unit displacement of the fastest point
+    rg = dg0 / s0[pc]
+    c_first = np.where(rc < -ETA, 1, np.where(rc > ETA, -1, 0))  # +1 descends, -1 rises
+    g_close = rg < -ETA  # closes to first order: blocks
+    g_neutral = np.abs(rg) <= ETA
+    blocked = np.bincount(pc[g_close], minlength=nc) > 0
+    works, steep = [], dc0[:, 2] / np.maximum(np.linalg.norm(dc0, axis=1), 1e-300)
+    for step in (trial, trial / 10.0):
+        s, dc, dg = changes(step)
+        # neutral to first order: the finite trial decides (second order and beyond)
+        ok_c = np.where(c_first == 0, dc[:, 2] < -ETA * s, c_first > 0)
+        closes = g_neutral & (dg < -ETA * s[pc])
+        works.append(ok_c & ~blocked & (np.bincount(pc[closes], minlength=nc) == 0))
     allowed = works[0] & works[1]
     marg = works[0] ^ works[1]
     unstable_b = np.bincount(cb[allowed], minlength=N) > 0

@@ -273,6 +273,24 @@ def test_checker_catches_bad_states(what):
         assert rep.n_overlaps == 1 and rep.worst_overlap == (0, 2, 0)
 
 
+def test_checker_decides_first_order_like_the_model():
+    """A sphere on an incline, wedged 2e-8 uphill of the line through two spheres of a row
+    (found in an SDBD bed): sliding down the incline closes both row contacts at the first-order
+    rate -2.1e-8 (beyond the model's 1e-9), so the model says stable, although a finite trial of
+    1e-5 steps over the 2e-16 barrier and would see both contacts open. The checker's
+    first-order probe (step 1e-10) agrees with the model."""
+    c = [2.775269056753318, 8.37940650482131, 1.8458181740859176]
+    fixed = np.array([[2.7752690376543088, 9.37940650482131, 1.845818165179903],
+                      [2.7752690376543097, 7.3794065048213096, 1.8458181651799037],
+                      [1.990383470432914, 8.879406504821311, 1.4798200144092362],
+                      [1.9903834704329149, 7.879406504821312, 1.4798200144092377]])
+    wall = (-0.42261826174069944, 0.0, 0.9063077870366499, 0.0)
+    p = _sphere_packing([c], box=(10.0, 10.0), periodic=(False, True), walls=(wall,),
+                        fixed=(fixed, np.full(4, 0.5)))
+    rep = check_packing(p, contact_tol=1e-9)  # the engine's touch tolerance: 27, 32 are 1.8e-8 away
+    assert rep.ok and rep.pivot_histogram == {3: 1}, rep.summary()
+
+
 def test_checker_counts_hanging_bodies_and_sticky_floor():
     # a dumbbell hooked over a fixed sphere: its upper sphere rests on top of the pivot, its
     # centre of mass (between the spheres) is straight below it -> hanging, stable, counted

@@ -89,6 +89,11 @@ class Body:
         self.g_sy = np.zeros(self.ng)
         self.bscale = float(np.max(np.linalg.norm(self.P - self.c, axis=1) + self.A))
 
+    def __repr__(self):
+        cs = ", ".join(f"({i}, ({ob[0]!r}, np.array({np.asarray(ob[1]).tolist()!r}), {float(ob[2])!r}))"
+                       for i, ob in self.contacts)
+        return (f"Body({self.c.tolist()!r}, {self.P.tolist()!r}, {self.A.tolist()!r}, [{cs}])")
+
     def select(self, seed=0):
         counters = np.zeros(MO.N_COUNTERS, np.int64)
         st_ = RNG.stream(seed, 0, 0)
@@ -138,11 +143,17 @@ def bodies(draw, max_pivots=4):
 
 
 def _distinct_pivots(body):
-    # concentric fixed spheres make two pivots at one point: the engine divides by the zero
-    # axis (test_scenes.py::test_duplicated_fixed_sphere, xfail); not re-found at random here
+    # concentric fixed spheres make two pivots at one point (Scene now refuses duplicated
+    # centres, test_scenes.py::test_duplicated_fixed_sphere); (nearly) parallel walls touched
+    # together are one plane given twice, whose second copy is exactly neutral to every motion
+    # keeping the first: decided by round-off in the engine's trial step, by nothing here
     if len(body.fpos) > 1:
         d = np.linalg.norm(body.fpos[:, None] - body.fpos[None], axis=2) + np.eye(len(body.fpos))
         assume(d.min() > 1e-9)
+    w = body.walls[:, :3]
+    for i in range(len(w)):
+        for j in range(i + 1, len(w)):
+            assume(np.linalg.norm(np.cross(w[i], w[j])) > 1e-6)
     return body
 
 
