@@ -207,7 +207,9 @@ def test_translation_contacts_find_the_first_contact(data):
                 best, who = t, (i, -1 - w, 0.0, 0.0)
     if math.isinf(best):
         event("falls through")
-        assert math.isinf(t_k)
+        # the naive twin takes a wall approached at a rate below 1e-12 as parallel; the kernel
+        # gives its exact (astronomical, e.g. 2.5e135) distance: both mean "nothing to meet"
+        assert math.isinf(t_k) or t_k > 1e6, t_k
         return
     event("contact")
     assert abs(t_k - best) < 1e-7 * (1 + best), (t_k, best, who)

@@ -219,13 +219,14 @@ def translation_contacts(mv, lim, P, A, m, ck_sphere, ck_other, ck_sx, ck_sy, nk
                                        walls[w, 3], vx, vy, vz)
             best, ntie = _consider(t, i, j, 0.0, 0.0, best, tie_eps, tie_i, tie_j, tie_sx, tie_sy, tie_t, ntie)
     search = min(lim, best)
-    # below the lowest cell nothing can be met: bound the search there
-    if not math.isfinite(search) and vz < 0.0:
+    # no fixed sphere lies below the lowest cell: the window search ends there, and beyond it
+    # only a wall can be met (a nearly parallel wall can be 1e60 away: never walk to it)
+    if vz < 0.0:
         zmin = INF
         for i in range(m):
             if P[i, 2] - A[i] < zmin:
                 zmin = P[i, 2] - A[i]
-        search = max(0.0, (zmin - gf[2] + 2.0 * gf[8] + gf[5]) / -vz)
+        search = min(search, max(0.0, (zmin - gf[2] + 2.0 * gf[8] + gf[5]) / -vz))
     if not math.isfinite(search):
         return 0, INF, 0
     cell = min(gf[3], gf[4], gf[5])
