@@ -1,6 +1,9 @@
 """Shared test settings: hypothesis without per-example deadlines (the first call of a numba
-kernel compiles or loads it from the cache, which says nothing about the kernel)."""
-from hypothesis import settings
+kernel compiles or loads it from the cache, which says nothing about the kernel), and without
+the speed health checks (a loaded 2-core CI machine makes generation slow; the assume()
+filters of the kernel tests are by design), so CI never fails on timing alone."""
+from hypothesis import HealthCheck, settings
 
-settings.register_profile("sdbd", deadline=None, print_blob=True)
+settings.register_profile("sdbd", deadline=None, print_blob=True,
+                          suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
 settings.load_profile("sdbd")

@@ -16,7 +16,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import assume, event, given, settings
+from hypothesis import HealthCheck, assume, event, given, settings
 from hypothesis import strategies as st
 
 import naive
@@ -231,7 +231,8 @@ def _released(body, kind, g1, g2, mv, theta):
     return False
 
 
-@settings(max_examples=60)
+# most random bodies do not select a rotation (kinds 1-3): the assume() filtering is by design
+@settings(max_examples=60, suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow])
 @given(body=st.one_of(bodies(max_pivots=3), pockets()), seed=st.integers(0, 3))
 def test_rotation_limit_is_no_later_than_the_first_release(body, seed):
     kind, g1, g2, mv, counters = body.select(seed)
