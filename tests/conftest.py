@@ -1,9 +1,15 @@
 """Shared test settings: hypothesis without per-example deadlines (the first call of a numba
 kernel compiles or loads it from the cache, which says nothing about the kernel), and without
 the speed health checks (a loaded 2-core CI machine makes generation slow; the assume()
-filters of the kernel tests are by design), so CI never fails on timing alone."""
+filters of the kernel tests are by design), so CI never fails on timing alone.
+
+Under CI (``CI`` set) the examples are derandomised: the regression run is reproducible, and
+exploring new random examples is left to developers' runs."""
+import os
+
 from hypothesis import HealthCheck, settings
 
 settings.register_profile("sdbd", deadline=None, print_blob=True,
-                          suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
+                          suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much],
+                          derandomize=bool(os.environ.get("CI")))
 settings.load_profile("sdbd")
