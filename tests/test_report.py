@@ -66,6 +66,20 @@ def test_cache_key_depends_on_spec_and_versions():
     # a DEM version does not invalidate SDBD results
     v3 = dict(v, liggghts="9.9.9")
     assert task_key(spec, v3) == k
+    # a DEM task depends on the sdbd model sources, not on the deposition engine's
+    dem = next(t for t in get_suite("quick") if t["engine"] == "liggghts")
+    kd = task_key(dem, v)
+    assert task_key(dem, dict(v, sdbd_src="engine-changed")) == kd
+    assert task_key(dem, dict(v, sdbd_model_src="templates-changed")) != kd
+    assert task_key(dem, dict(v, liggghts="9.9.9")) != kd
+
+
+def test_dem_key_excludes_exactly_the_engine_sources():
+    from validation.report.tasks import _SDBD_ENGINE_ONLY, _REPO
+    for rel in _SDBD_ENGINE_ONLY:
+        assert (_REPO / rel).exists(), rel  # a renamed file must not silently fall into the key
+    # what a DEM run imports of sdbd stays in the key
+    assert not any(e.startswith(("sdbd/templates", "sdbd/scene", "sdbd/packing")) for e in _SDBD_ENGINE_ONLY)
 
 
 def _failing_task():

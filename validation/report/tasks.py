@@ -62,6 +62,11 @@ def _tree_hash(*dirs, exclude=()) -> str:
     return h.hexdigest()[:12]
 
 
+#: sdbd sources a DEM task never runs (the deposition engine, its checker, its CLI): a change
+#: there must not invalidate hours of cached LIGGGHTS/YADE results
+_SDBD_ENGINE_ONLY = ("sdbd/_kernels/", "sdbd/deposit.py", "sdbd/verify.py", "sdbd/cli.py", "sdbd/demo.py")
+
+
 def software_versions() -> dict:
     """Versions of everything a result depends on. ``*_src`` are hashes of the Python sources
     (the working tree), so a changed kernel, plugin or metric invalidates the cache even when
@@ -73,7 +78,10 @@ def software_versions() -> dict:
 
     v = {"python": platform.python_version(), "numpy": np.__version__, "numba": numba.__version__,
          "scipy": scipy.__version__, "sdbd": sdbd.__version__,
-         "sdbd_src": _tree_hash("sdbd"), "plugins_src": _tree_hash("plugins"),
+         "sdbd_src": _tree_hash("sdbd"),
+         # what a DEM run uses of sdbd: templates, scenes, the Packing; not the deposition engine
+         "sdbd_model_src": _tree_hash("sdbd", exclude=_SDBD_ENGINE_ONLY),
+         "plugins_src": _tree_hash("plugins"),
          "validation_src": _tree_hash("validation", exclude=("validation/report/",))}
     try:
         import matplotlib
@@ -97,9 +105,11 @@ def software_versions() -> dict:
 
 def relevant_versions(spec: dict, versions: dict) -> dict:
     """The subset of ``versions`` a task's result depends on (its cache key)."""
-    keys = ["python", "numpy", "numba", "scipy", "sdbd", "sdbd_src", "validation_src"]
+    keys = ["python", "numpy", "numba", "scipy", "sdbd", "validation_src"]
     if spec.get("engine") in ("liggghts", "yade"):
-        keys += ["plugins_src", spec["engine"]]
+        keys += ["sdbd_model_src", "plugins_src", spec["engine"]]
+    else:
+        keys += ["sdbd_src"]
     return {k: versions.get(k) for k in keys}
 
 
