@@ -25,19 +25,19 @@ def first_upcrossing(a, b, c, theta_max):
 
     Writing ``f = R cos(θ - φ) + c`` with ``R = hypot(a, b)``, ``φ = atan2(b, a)``, the
     roots are ``θ = φ ± α`` with ``α = arccos(-c / R)``; the upward crossing is ``φ - α``.
-    ``α`` is evaluated as ``atan2(sqrt((R - c)(R + c)), -c)``, which keeps full relative
-    accuracy away from tangency; at tangency (``|c| = R``) the function only touches zero and
-    there is no crossing.
+    With ``s = sqrt(R² - c²) = R sin α`` and ``-c = R cos α`` the difference is one angle,
+    ``φ - α = atan2(-b c - a s, -a c + b s)`` (the angle-difference formulas, times ``R²``):
+    one ``atan2`` and no ``hypot``, with the same absolute accuracy as the difference of the
+    two angles. At tangency (``c² = R²``) the function only touches zero: no crossing.
     """
-    r = math.hypot(a, b)
-    if not (r > abs(c)):
+    r2 = a * a + b * b
+    if not (r2 > c * c):
         return INF
-    phi = math.atan2(b, a)
-    alpha = math.atan2(math.sqrt((r - c) * (r + c)), -c)
-    th = phi - alpha
-    while th < 0.0:
+    s = math.sqrt(r2 - c * c)
+    th = math.atan2(-b * c - a * s, b * s - a * c)
+    if th < 0.0:
         th += TWO_PI
-    while th >= TWO_PI:
+    if th >= TWO_PI:
         th -= TWO_PI
     if th <= theta_max:
         return th
@@ -71,6 +71,42 @@ def rotate_point(px, py, pz, ox, oy, oz, ux, uy, uz, cs, sn):
     return (ox + par * ux + qx * cs + wx * sn,
             oy + par * uy + qy * cs + wy * sn,
             oz + par * uz + qz * cs + wz * sn)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def arc_window_box(ox, oy, oz, ux, uy, uz, par, q0, q1, q2, w0, w1, w2, rr, cm, sm, half, pad):
+    """Axis-aligned box holding every point within ``pad`` of the arc ``p(θ)``, ``θ`` in
+    ``[θm - half, θm + half]`` of the circle ``O + par u + q cos θ + w sin θ``
+    of radius ``rr`` (``cm, sm = cos θm, sin θm``).
+
+    Returns ``(mx, my, mz, xlo, xhi, ylo, yhi, zlo, zhi)``, ``m`` the arc's midpoint. The box is
+    the intersection of two that both hold the arc: the cube of half-side ``rr·half`` (its
+    length from the midpoint) around ``m``, and the chord's box grown by the sagitta
+    ``rr (1 - cos half)`` (no point of the arc is farther than that from its chord). The second
+    is much thinner across the motion, which is where most of a window's cells are (it is
+    used only up to a half circle, ``half <= π/2``).
+    """
+    ax, ay, az = ox + par * ux, oy + par * uy, oz + par * uz
+    mx = ax + q0 * cm + w0 * sm
+    my = ay + q1 * cm + w1 * sm
+    mz = az + q2 * cm + w2 * sm
+    ball = rr * half + pad
+    ch, sh = math.cos(half), math.sin(half)
+    grow = rr * (1.0 - ch) + pad
+    # chord: centre a + R ch, half-extent |T| sh (R, T: radial and tangent vectors at θm)
+    rx, ry, rz = q0 * cm + w0 * sm, q1 * cm + w1 * sm, q2 * cm + w2 * sm
+    tx, ty, tz = w0 * cm - q0 * sm, w1 * cm - q1 * sm, w2 * cm - q2 * sm
+    # round-off allowance far above the error of these few operations
+    eps = 1e-9 * (rr + pad + abs(ax) + abs(ay) + abs(az))
+    ex, ey, ez = abs(tx) * sh + grow + eps, abs(ty) * sh + grow + eps, abs(tz) * sh + grow + eps
+    if not half <= 0.5 * math.pi:
+        # beyond a half circle the arc leaves its chord's box sideways: the cube alone
+        ex = ey = ez = INF
+    cx, cy, cz = ax + rx * ch, ay + ry * ch, az + rz * ch
+    return (mx, my, mz,
+            max(mx - ball, cx - ex), min(mx + ball, cx + ex),
+            max(my - ball, cy - ey), min(my + ball, cy + ey),
+            max(mz - ball, cz - ez), min(mz + ball, cz + ez))
 
 
 @njit(cache=True, nogil=True)
