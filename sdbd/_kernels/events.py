@@ -12,7 +12,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .geometry import (INF, TWO_PI, bottom_angle, decompose, direction_release_angle, height_crossing_angle,
+from .geometry import (INF, TWO_PI, arc_window_box, bottom_angle, decompose, direction_release_angle, height_crossing_angle,
                        pivot_release_angle, plane_contact_angle, plane_contact_distance, sphere_contact_angle,
                        sphere_contact_distance, wall_release_angle_about)
 from .grid import gather
@@ -167,12 +167,9 @@ def rotation_contacts(mv, lim, P, A, m, kept1, kept2, ck_sphere, ck_other, ck_sx
         for i in range(m):
             par, q0, q1, q2, w0, w1, w2 = decompose(P[i, 0], P[i, 1], P[i, 2], ox, oy, oz, ux, uy, uz)
             rr = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2)
-            mx = ox + par * ux + q0 * cm + w0 * sm
-            my = oy + par * uy + q1 * cm + w1 * sm
-            mz = oz + par * uz + q2 * cm + w2 * sm
-            reach = rr * half + A[i] + rmax
-            n = gather(gi, gf, head, nxt, mx - reach, mx + reach, my - reach, my + reach, mz - reach, mz + reach,
-                       cand_idx, cand_sx, cand_sy, 0)
+            mx, my, mz, xlo, xhi, ylo, yhi, zlo, zhi = arc_window_box(ox, oy, oz, ux, uy, uz, par, q0, q1, q2, w0, w1,
+                                                                      w2, rr, cm, sm, half, A[i] + rmax)
+            n = gather(gi, gf, head, nxt, xlo, xhi, ylo, yhi, zlo, zhi, cand_idx, cand_sx, cand_sy, 0)
             if n < 0:
                 return 3, 0.0, 0
             counters[C_CANDIDATES] += n

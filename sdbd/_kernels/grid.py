@@ -91,7 +91,7 @@ def _axis_range(lo, hi, origin, h, n, periodic):
     return i0, i1
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def wrap_index(ii, n, periodic, length):
     """Wrapped cell index ``ii % n`` and image shift ``((ii - iw) // n) * length`` of the unwrapped
     cell index ``ii`` (``0.0`` shift on a non-periodic axis), without integer division in the

@@ -31,6 +31,7 @@ ST_GUARD = 5
 ST_FELL_OUT = 6
 ST_NO_FIT = 7
 ST_TOO_MANY_CONTACTS = 8
+ST_GUARD_IDS_FULL = 9
 
 GUARD_REDROP, GUARD_FREEZE, GUARD_ERROR = 0, 1, 2
 DEBUG = False
@@ -146,7 +147,7 @@ def _apply(mv, step, P, m, c, q):
 def run(k0, k1, seed, iparams, fparams, tpl_pts, tpl_rad, tpl_off, tpl_cum, tpl_size_kind, tpl_size_par, tpl_bound,
         region, walls, gi, gf, head, nxt, col_top, fpos, frad, nfix, body_tpl, body_scale, body_com, body_quat,
         body_off, contact_off, contact_sph, contact_other, counters, cand_idx, cand_sx, cand_sy, mcap,
-        given_xy, given_q):
+        given_xy, given_q, guard_ids):
     """Deposit bodies ``k0 .. k1-1``. Returns ``(status, k)``: ``k`` is the first body not
     deposited. ``nfix[0]`` is the number of fixed spheres (boundary + deposited).
 
@@ -174,7 +175,9 @@ def run(k0, k1, seed, iparams, fparams, tpl_pts, tpl_rad, tpl_off, tpl_cum, tpl_
     tie_sx = np.empty(ntie_cap)
     tie_sy = np.empty(ntie_cap)
     tie_t = np.empty(ntie_cap)
+    saved = np.empty_like(counters)
     for k in range(k0, k1):
+        saved[:] = counters
         attempt = 0
         while True:
             st = rng.stream(seed, k, attempt)
@@ -196,6 +199,7 @@ def run(k0, k1, seed, iparams, fparams, tpl_pts, tpl_rad, tpl_off, tpl_cum, tpl_
             if not ok:
                 return ST_NO_FIT, k
             if nfix[0] + m > fpos.shape[0]:
+                counters[:] = saved
                 return ST_SPHERES_FULL, k
             c[0], c[1], c[2] = cx, cy, cz
             bscale = scale * tpl_bound[t]
@@ -236,6 +240,7 @@ def run(k0, k1, seed, iparams, fparams, tpl_pts, tpl_rad, tpl_off, tpl_cum, tpl_
                                                            walls, cand_idx, cand_sx, cand_sy, tie_i, tie_j, tie_sx,
                                                            tie_sy, tie_t, theta_eps, tie_eps / mv[7], counters)
                     if status != 0:
+                        counters[:] = saved
                         return ST_CAND_FULL, k
                     lim_dbg = lim_ev
                     if step <= lim:
@@ -254,6 +259,7 @@ def run(k0, k1, seed, iparams, fparams, tpl_pts, tpl_rad, tpl_off, tpl_cum, tpl_
                                                               cand_sx, cand_sy, tie_i, tie_j, tie_sx, tie_sy, tie_t,
                                                               tie_eps, counters)
                     if status != 0:
+                        counters[:] = saved
                         return ST_CAND_FULL, k
                     if not math.isfinite(step):
                         return ST_FELL_OUT, k
@@ -309,6 +315,10 @@ def run(k0, k1, seed, iparams, fparams, tpl_pts, tpl_rad, tpl_off, tpl_cum, tpl_
                     continue
                 if guard_policy == GUARD_ERROR or guard_policy == GUARD_REDROP:
                     return ST_GUARD, k
+                if counters[C_FROZEN_GUARD] >= guard_ids.shape[0]:
+                    counters[:] = saved
+                    return ST_GUARD_IDS_FULL, k
+                guard_ids[counters[C_FROZEN_GUARD]] = k
                 counters[C_FROZEN_GUARD] += 1
             break
         if events > counters[C_MAX_EVENTS]:
@@ -331,8 +341,10 @@ def run(k0, k1, seed, iparams, fparams, tpl_pts, tpl_rad, tpl_off, tpl_cum, tpl_
         n0 = nfix[0]
         for i in range(m):
             if cell_z(gf, P[i, 2]) >= gi[2]:
+                counters[:] = saved
                 return ST_GRID_FULL, k
         if contact_off[k] + nk > contact_sph.shape[0]:
+            counters[:] = saved
             return ST_CONTACTS_FULL, k
         # wrap into the periodic cell: the centre of mass first, the spheres with it
         sx = 0.0

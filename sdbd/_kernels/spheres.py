@@ -30,10 +30,10 @@ import math
 import numpy as np
 from numba import njit, uint64
 
-from .geometry import (INF, TWO_PI, bottom_angle, cross, height_crossing_angle, pivot_release_angle,
+from .geometry import (INF, TWO_PI, arc_window_box, bottom_angle, cross, height_crossing_angle, pivot_release_angle,
                        plane_contact_angle, plane_contact_distance, rotate_point, sphere_contact_angle,
                        sphere_contact_distance)
-from .grid import _axis_range
+from .grid import _axis_range, wrap_index
 from .motion import (C_BOTTOMS, C_CANDIDATES, C_CONTACT_EVENTS, C_EVENTS, C_FLOOR_ONLY, C_FROZEN_GUARD, C_GUARD,
                      C_HANG_ONE, C_HANG_TWO, C_MAX_EVENTS, C_OVERLAP, C_RANDOM_AXIS, C_REDROPS, C_RELEASES,
                      C_SECOND_ORDER, C_STICKY, C_TRIAL_STEP, C_WINDOWS)
@@ -48,6 +48,7 @@ ST_GUARD = 5
 ST_FELL_OUT = 6
 ST_NO_FIT = 7
 ST_TOO_MANY_CONTACTS = 8
+ST_GUARD_IDS_FULL = 9
 
 GUARD_REDROP, GUARD_FREEZE, GUARD_ERROR = 0, 1, 2
 EV_CONTACT = 1
@@ -192,27 +193,11 @@ def _consider(t, j, sx, sy, best, tie_eps, ties, ntie):
     return best, ntie
 
 
-@njit(cache=True, nogil=True)
-def _wrap_index(ii, n, periodic, length):
-    """The wrapped cell index and the image shift of ``grid.gather`` (``iw = ii % n``,
-    ``shift = ((ii - iw) // n) * length``), without integer division in the common cases."""
-    if periodic:
-        if 0 <= ii < n:
-            return ii, 0 * length
-        if -n <= ii < 0:
-            return ii + n, -1 * length
-        if n <= ii < 2 * n:
-            return ii - n, 1 * length
-        iw = ii % n
-        return iw, ((ii - iw) // n) * length
-    return ii, 0.0
-
-
 # ------------------------------------------------------------------------- the loop
 @njit(cache=True, nogil=True)
 def run_spheres(k0, k1, seed, iparams, fparams, tpl_rad, tpl_cum, tpl_size_kind, tpl_size_par, tpl_bound,
                 region, walls, gi, gf, head, nxt, col_top, fpos, frad, nfix, body_tpl, body_scale,
-                contact_off, contact_other, counters, given_xy):
+                contact_off, contact_other, counters, given_xy, guard_ids):
     """Deposit single-sphere bodies ``k0 .. k1-1`` (see the module docstring). Returns
     ``(status, k)`` like ``loop.run``. ``body_tpl`` / ``body_scale`` of length 0 are not
     written (one template / no size distribution)."""
@@ -239,7 +224,9 @@ def run_spheres(k0, k1, seed, iparams, fparams, tpl_rad, tpl_cum, tpl_size_kind,
     ties = np.empty((64, 4))
     write_tpl = body_tpl.shape[0] > 0
     write_scale = body_scale.shape[0] > 0
+    saved = np.empty_like(counters)
     for k in range(k0, k1):
+        saved[:] = counters
         attempt = 0
         while True:
             s = stream_state(seed, k, attempt)
@@ -299,9 +286,9 @@ def run_spheres(k0, k1, seed, iparams, fparams, tpl_rad, tpl_cum, tpl_size_kind,
                         j0, j1 = 0, ny - 1
                     top = -np.inf
                     for jj in range(j0, j1 + 1):
-                        jw, _ = _wrap_index(jj, ny, pery, ly)
+                        jw, _ = wrap_index(jj, ny, pery, ly)
                         for ii in range(i0, i1 + 1):
-                            iw, _ = _wrap_index(ii, nx, perx, lx)
+                            iw, _ = wrap_index(ii, nx, perx, lx)
                             tt = col_top[jw * nx + iw]
                             if tt > top:
                                 top = tt
@@ -327,6 +314,7 @@ def run_spheres(k0, k1, seed, iparams, fparams, tpl_rad, tpl_cum, tpl_size_kind,
             if not ok:
                 return ST_NO_FIT, k
             if nfix[0] + 1 > fpos.shape[0]:
+                counters[:] = saved
                 return ST_SPHERES_FULL, k
             # the body's centre of mass c and its sphere's centre p (equal but for signed zeros)
             px, py, pz = cx + 0.0, cy + 0.0, cz + 0.0
@@ -578,16 +566,14 @@ def run_spheres(k0, k1, seed, iparams, fparams, tpl_rad, tpl_cum, tpl_size_kind,
                         counters[C_WINDOWS] += 1
                         half = 0.5 * (t1 - t0)
                         cm, sm = math.cos(t0 + half), math.sin(t0 + half)
-                        mx = ox + par * ux + q0 * cm + w0 * sm
-                        my = oy + par * uy + q1 * cm + w1 * sm
-                        mz = oz + par * uz + q2 * cm + w2 * sm
-                        reach = rr * half + a + rmax
+                        mx, my, mz, xlo, xhi, ylo, yhi, zlo, zhi = arc_window_box(
+                            ox, oy, oz, ux, uy, uz, par, q0, q1, q2, w0, w1, w2, rr, cm, sm, half, a + rmax)
                         arc = rr * half + a
                         # grid.gather over the box, candidates processed in the same order
-                        i0, i1 = _axis_range(mx - reach, mx + reach, x0, hx, nx, perx)
-                        j0, j1 = _axis_range(my - reach, my + reach, y0, hy, ny, pery)
-                        kz0 = int(math.floor((mz - reach - z0) / hz))
-                        kz1 = int(math.floor((mz + reach - z0) / hz))
+                        i0, i1 = _axis_range(xlo, xhi, x0, hx, nx, perx)
+                        j0, j1 = _axis_range(ylo, yhi, y0, hy, ny, pery)
+                        kz0 = int(math.floor((zlo - z0) / hz))
+                        kz1 = int(math.floor((zhi - z0) / hz))
                         if kz0 < 0:
                             kz0 = 0
                         if kz1 > nz - 1:
@@ -595,9 +581,9 @@ def run_spheres(k0, k1, seed, iparams, fparams, tpl_rad, tpl_cum, tpl_size_kind,
                         ncand = 0
                         for kz in range(kz0, kz1 + 1):
                             for jj in range(j0, j1 + 1):
-                                jw, shy = _wrap_index(jj, ny, pery, ly)
+                                jw, shy = wrap_index(jj, ny, pery, ly)
                                 for ii in range(i0, i1 + 1):
-                                    iw, shx = _wrap_index(ii, nx, perx, lx)
+                                    iw, shx = wrap_index(ii, nx, perx, lx)
                                     j = head[(kz * ny + jw) * nx + iw]
                                     while j >= 0:
                                         ncand += 1
@@ -689,9 +675,9 @@ def run_spheres(k0, k1, seed, iparams, fparams, tpl_rad, tpl_cum, tpl_size_kind,
                         ncand = 0
                         for kz in range(kz0, kz1 + 1):
                             for jj in range(j0, j1 + 1):
-                                jw, shy = _wrap_index(jj, ny, pery, ly)
+                                jw, shy = wrap_index(jj, ny, pery, ly)
                                 for ii in range(i0, i1 + 1):
-                                    iw, shx = _wrap_index(ii, nx, perx, lx)
+                                    iw, shx = wrap_index(ii, nx, perx, lx)
                                     j = head[(kz * ny + jw) * nx + iw]
                                     while j >= 0:
                                         ncand += 1
@@ -785,6 +771,10 @@ def run_spheres(k0, k1, seed, iparams, fparams, tpl_rad, tpl_cum, tpl_size_kind,
                     continue
                 if guard_policy == GUARD_ERROR or guard_policy == GUARD_REDROP:
                     return ST_GUARD, k
+                if counters[C_FROZEN_GUARD] >= guard_ids.shape[0]:
+                    counters[:] = saved
+                    return ST_GUARD_IDS_FULL, k
+                guard_ids[counters[C_FROZEN_GUARD]] = k
                 counters[C_FROZEN_GUARD] += 1
             break
         if events > counters[C_MAX_EVENTS]:
@@ -813,9 +803,11 @@ def run_spheres(k0, k1, seed, iparams, fparams, tpl_rad, tpl_cum, tpl_size_kind,
         if izf < 0:
             izf = 0
         if izf >= nz:
+            counters[:] = saved
             return ST_GRID_FULL, k
         co = contact_off[k]
         if co + nk > contact_other.shape[0]:
+            counters[:] = saved
             return ST_CONTACTS_FULL, k
         # wrap into the periodic cell: the centre of mass first, the sphere with it
         shx = 0.0
