@@ -132,6 +132,8 @@ class _State:
         self.n_fixed0 = n_fixed
         grid, _, motion = _kernels()
         self.counters = np.zeros(motion.N_COUNTERS, dtype=np.int64)
+        # ids of the bodies frozen by the event guard (on_guard="freeze"), grown on demand
+        self.guard_ids = np.zeros(16, dtype=np.int64)
         if n_fixed:
             p = np.array(fc, dtype=float)
             for a, per_a, length in ((0, per[0], lx), (1, per[1], ly)):
@@ -203,7 +205,7 @@ def _run_kernel(scene: Scene, state: _State, progress: Callable[[int, int], None
                 k, k_end, np.uint64(scene.seed), state.iparams, state.fparams, state.tpl_rad, state.tpl_cum,
                 state.tpl_size_kind, state.tpl_size_par, state.tpl_bound, state.region, state.walls, state.gi,
                 state.gf, state.head, state.nxt, state.col_top, state.fpos, state.frad, state.nfix, state.body_tpl,
-                state.body_scale, state.contact_off, state.contact_other, state.counters, state.given_xy)
+                state.body_scale, state.contact_off, state.contact_other, state.counters, state.given_xy, state.guard_ids)
         else:
             status, k_next = loop.run(
                 k, k_end, np.uint64(scene.seed), state.iparams, state.fparams, state.tpl_pts, state.tpl_rad,
@@ -211,7 +213,7 @@ def _run_kernel(scene: Scene, state: _State, progress: Callable[[int, int], None
                 state.walls, state.gi, state.gf, state.head, state.nxt, state.col_top, state.fpos, state.frad,
                 state.nfix, state.body_tpl, state.body_scale, state.body_com, state.body_quat, state.body_off,
                 state.contact_off, state.contact_sph, state.contact_other, state.counters, state.cand_idx,
-                state.cand_sx, state.cand_sy, state.mcap, state.given_xy, state.given_q)
+                state.cand_sx, state.cand_sy, state.mcap, state.given_xy, state.given_q, state.guard_ids)
         k = int(k_next)
         if status == loop.ST_OK:
             if progress is not None:
@@ -225,6 +227,8 @@ def _run_kernel(scene: Scene, state: _State, progress: Callable[[int, int], None
             state.grow_candidates()
         elif status == loop.ST_CONTACTS_FULL:
             state.grow_contacts()
+        elif status == loop.ST_GUARD_IDS_FULL:
+            state.guard_ids = np.concatenate([state.guard_ids, np.zeros(len(state.guard_ids), dtype=np.int64)])
         elif status == loop.ST_GUARD:
             raise DepositionError(
                 f"body {k}: the event guard fired (more than {scene.max_events_per_body} events) "
@@ -303,6 +307,13 @@ def _given(values, width: int, count: int, what: str) -> np.ndarray:
     return arr
 
 
+def _guard_frozen(state: _State) -> list[int]:
+    """Ids of the bodies the event guard froze where they were (not stable by the model: the
+    independent checker reports them as unstable; they are flagged so that nobody mistakes them)."""
+    _, _, motion = _kernels()
+    return [int(k) for k in state.guard_ids[:state.counters[motion.COUNTER_NAMES.index("frozen_by_guard")]]]
+
+
 def _to_packing(scene: Scene, state: _State, t_setup: float, t_run: float) -> Packing:
     _, _, motion = _kernels()
     f0 = state.n_fixed0
@@ -330,6 +341,7 @@ def _to_packing(scene: Scene, state: _State, t_setup: float, t_run: float) -> Pa
     meta = {
         "scene": scene.to_dict(), "counters": counters, "run_seconds": t_run, "setup_seconds": t_setup,
         "engine_bytes": state.nbytes(), "overlap_bound": OVERLAP_BOUND,
+        "guard_frozen_bodies": _guard_frozen(state),
     }
     return Packing(pos, rad, body, state.body_tpl.astype(np.int64), com, state.body_quat, scene.base,
                    scene.periodic, state.templates, body_scale=state.body_scale, walls=scene.wall_array(),
@@ -344,32 +356,34 @@ def _to_packing_spheres(scene: Scene, state: _State, t_setup: float, t_run: floa
     f0 = state.n_fixed0
     nf = int(state.nfix[0])
     n = scene.count
-    # views where possible: Packing copies every array it is given
-    pos = state.fpos[f0:nf]
-    rad = state.frad[f0:nf]
+    # every array is made here for the Packing, which adopts them without copying
+    pos = state.fpos[f0:nf].copy()
+    rad = state.frad[f0:nf].copy()
     body = np.arange(n, dtype=np.int64)
-    body_tpl = state.body_tpl if len(state.body_tpl) else np.zeros(n, dtype=np.int64)
-    body_scale = state.body_scale if len(state.body_scale) else np.ones(n)
+    body_tpl = state.body_tpl.astype(np.int64) if len(state.body_tpl) else np.zeros(n, dtype=np.int64)
+    body_scale = state.body_scale.copy() if len(state.body_scale) else np.ones(n)
     quat = np.zeros((n, 4))
     quat[:, 0] = 1.0
-    coff = state.contact_off
+    coff = state.contact_off.astype(np.int64)
     nc = int(coff[-1])
     other = state.contact_other[:nc]
     csph = np.repeat(body, np.diff(coff))
-    kind = np.full(nc, CONTACT_SPHERE, dtype=np.int64)
-    kind[other < f0] = CONTACT_FIXED
-    kind[other < 0] = CONTACT_WALL
     index = other.astype(np.int64)
-    index[other >= f0] -= f0
-    wall = other < 0
-    index[wall] = -1 - index[wall]
+    kind = np.full(nc, CONTACT_SPHERE, dtype=np.int64)
+    if f0 or (nc and other.min() < 0):
+        kind[other < f0] = CONTACT_FIXED
+        kind[other < 0] = CONTACT_WALL
+        index[other >= f0] -= f0
+        wall = other < 0
+        index[wall] = -1 - index[wall]
     counters = {name: int(v) for name, v in zip(motion.COUNTER_NAMES, state.counters)}
     meta = {
         "scene": scene.to_dict(), "counters": counters, "run_seconds": t_run, "setup_seconds": t_setup,
         "engine_bytes": state.nbytes(), "overlap_bound": OVERLAP_BOUND, "kernel": "spheres",
+        "guard_frozen_bodies": _guard_frozen(state),
     }
     return Packing(pos, rad, body, body_tpl, pos, quat, scene.base,
                    scene.periodic, state.templates, body_scale=body_scale, walls=scene.wall_array(),
                    fixed_centers=scene.fixed_centers, fixed_radii=scene.fixed_radii,
                    contact_offset=coff, contact_sphere=csph, contact_kind=kind,
-                   contact_index=index, engine="sdbd", meta=meta)
+                   contact_index=index, engine="sdbd", meta=meta, _adopt=True)

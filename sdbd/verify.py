@@ -125,6 +125,10 @@ class VerifyReport:
         sphere, same obstacle). Book-keeping only (not part of :attr:`ok`); not counted when a
         periodic length is below four sphere radii, where two images of one sphere can both
         touch a body sphere.
+    n_unstable_flagged : int
+        How many of the unstable bodies the engine itself flagged as frozen by the event guard
+        (``packing.meta["guard_frozen_bodies"]``, ``on_guard="freeze"``): expected to be
+        unstable, still counted in :attr:`n_unstable`.
     pivot_histogram : dict
         Number of bodies by number of pivots.
     settings : dict
@@ -150,6 +154,7 @@ class VerifyReport:
     n_degenerate: int
     n_bad_recorded: int
     n_duplicate_recorded: int = 0
+    n_unstable_flagged: int = 0
     pivot_histogram: dict = field(default_factory=dict)
     settings: dict = field(default_factory=dict)
 
@@ -170,7 +175,7 @@ class VerifyReport:
             "n_few_supports": self.n_few_supports, "few_support_ids": list(self.few_support_ids[:20]),
             "n_walls_only": self.n_walls_only, "n_sticky": self.n_sticky,
             "n_degenerate": self.n_degenerate, "n_bad_recorded": self.n_bad_recorded,
-            "n_duplicate_recorded": self.n_duplicate_recorded,
+            "n_duplicate_recorded": self.n_duplicate_recorded, "n_unstable_flagged": self.n_unstable_flagged,
             "pivot_histogram": {str(k): v for k, v in sorted(self.pivot_histogram.items())},
             **self.settings,
         }
@@ -512,7 +517,9 @@ def check_packing(packing, *, overlap_bound: float = 2e-8, contact_tol: float | 
         unstable_ids=tuple(unstable), unstable_motions=motions, n_marginal=len(marginal),
         marginal_ids=tuple(marginal), n_few_supports=len(few), few_support_ids=tuple(few),
         n_walls_only=n_walls_only, n_sticky=n_sticky, n_degenerate=n_degenerate,
-        n_bad_recorded=n_bad_rec, n_duplicate_recorded=n_dup_rec, pivot_histogram=hist,
+        n_bad_recorded=n_bad_rec, n_duplicate_recorded=n_dup_rec,
+        n_unstable_flagged=len(set(unstable) & set(packing.meta.get("guard_frozen_bodies", ()))),
+        pivot_histogram=hist,
         settings={"overlap_bound": overlap_bound, **settings})
 
 
