@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import copy
 import json
+import os
 
 import pytest
 
@@ -183,3 +184,29 @@ def test_hanging_task_times_out_and_is_recorded(tmp_path):
     assert __import__("time").time() - t0 < 120
     assert results[0]["status"] == "timeout" and "restarted" in results[0]["error"]
     assert results[1]["status"] == "failed"      # the restarted worker went on with the next task
+
+
+def test_runs_on_a_cluster_given_by_its_address(tmp_path):
+    """``--scheduler ADDR``: the tasks go to an already running cluster (here a separate
+    scheduler with one worker process, reached only through its address), the results come
+    back in task order and land in the cache like local runs."""
+    distributed = pytest.importorskip("distributed")
+    tasks = get_suite("tiny")
+    v = software_versions()
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:
+        addr = cluster.scheduler_address
+        assert addr.startswith("tcp://")
+        results, stats = run_suite(tasks, tmp_path, v, scheduler=addr, progress=False)
+        with distributed.Client(addr) as client:
+            workers = set(client.scheduler_info()["workers"])
+    # the work was done by the cluster's worker process, not in this one
+    assert len(workers) == 1 and {r["worker"] for r in results} == workers
+    assert all(r["pid"] != os.getpid() for r in results)
+    assert [r["id"] for r in results] == [t["id"] for t in tasks]
+    assert all(r["status"] == "ok" for r in results), [r.get("error") for r in results]
+    assert stats["n_run"] == len(tasks) and stats["n_cached"] == 0
+    again, stats2 = run_suite(tasks, tmp_path, v, scheduler="none", progress=False)
+    assert stats2["n_cached"] == len(tasks)
+    for a, b in zip(results, again):
+        assert a["metrics"] == b["metrics"]

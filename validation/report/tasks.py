@@ -319,19 +319,19 @@ def run_task(spec: dict, versions: dict | None = None, cache_dir: str | None = N
     versions = versions or software_versions()
     key = task_key(spec, versions)
     running = None
+    try:
+        from distributed import get_worker
+        worker = get_worker().address
+    except Exception:  # not on a Dask worker (scheduler "none")
+        worker = None
     if cache_dir:
         Path(cache_dir).mkdir(parents=True, exist_ok=True)
         running = Path(cache_dir) / f"{key}.running"
-        try:
-            from distributed import get_worker
-            worker = get_worker().address
-        except Exception:
-            worker = None
         running.write_text(json.dumps({"start": time.time(), "worker": worker, "pid": os.getpid(),
                                        "id": spec["id"]}))
     t_start = time.perf_counter()
     res = {"id": spec["id"], "key": key, "task": spec, "versions": relevant_versions(spec, versions),
-           "host": socket.gethostname(), "started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+           "host": socket.gethostname(), "worker": worker, "pid": os.getpid(), "started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
            "status": "error", "error": "", "metrics": {}, "info": {}, "arrays": {}, "run": {}, "notes": []}
     try:
         _execute(spec, res, workdir_root)
