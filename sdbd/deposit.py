@@ -356,15 +356,15 @@ def _to_packing_spheres(scene: Scene, state: _State, t_setup: float, t_run: floa
     f0 = state.n_fixed0
     nf = int(state.nfix[0])
     n = scene.count
-    # every array is made here for the Packing, which adopts them without copying
-    pos = state.fpos[f0:nf].copy()
-    rad = state.frad[f0:nf].copy()
+    # views where possible: Packing copies every array it is given
+    pos = state.fpos[f0:nf]
+    rad = state.frad[f0:nf]
     body = np.arange(n, dtype=np.int64)
-    body_tpl = state.body_tpl.astype(np.int64) if len(state.body_tpl) else np.zeros(n, dtype=np.int64)
-    body_scale = state.body_scale.copy() if len(state.body_scale) else np.ones(n)
+    body_tpl = state.body_tpl if len(state.body_tpl) else np.zeros(n, dtype=np.int64)
+    body_scale = state.body_scale if len(state.body_scale) else np.ones(n)
     quat = np.zeros((n, 4))
     quat[:, 0] = 1.0
-    coff = state.contact_off.astype(np.int64)
+    coff = state.contact_off
     nc = int(coff[-1])
     other = state.contact_other[:nc]
     csph = np.repeat(body, np.diff(coff))
@@ -386,4 +386,4 @@ def _to_packing_spheres(scene: Scene, state: _State, t_setup: float, t_run: floa
                    scene.periodic, state.templates, body_scale=body_scale, walls=scene.wall_array(),
                    fixed_centers=scene.fixed_centers, fixed_radii=scene.fixed_radii,
                    contact_offset=coff, contact_sphere=csph, contact_kind=kind,
-                   contact_index=index, engine="sdbd", meta=meta, _adopt=True)
+                   contact_index=index, engine="sdbd", meta=meta)

@@ -21,10 +21,8 @@ _REQUIRED = ("sphere_centers", "sphere_radii", "sphere_body", "body_template", "
              "box", "periodic")
 
 
-def _ro(a, dtype=None, copy: bool = True) -> np.ndarray:
-    """A read-only array: a private copy, or (``copy=False``, for arrays the caller hands over)
-    the array itself when it already has the dtype."""
-    arr = np.array(a, dtype=dtype, copy=True) if copy else np.asarray(a, dtype=dtype)
+def _ro(a, dtype=None) -> np.ndarray:
+    arr = np.array(a, dtype=dtype, copy=True)
     arr.flags.writeable = False
     return arr
 
@@ -78,24 +76,18 @@ class Packing:
                  box, periodic, templates: Sequence[Template], *, body_scale=None, walls=None,
                  fixed_centers=None, fixed_radii=None, contact_offset=None, contact_sphere=None,
                  contact_kind=None, contact_index=None, engine: str = "sdbd",
-                 meta: dict[str, Any] | None = None, _adopt: bool = False):
-        # ``_adopt``: the engine hands over the per-sphere, per-body and contact arrays it made for
-        # this Packing and keeps no reference to (a 10⁶-body bed would otherwise copy ~200 MB
-        # once more); the scene's own arrays are always copied
-        def ro(a, dtype=None):
-            return _ro(a, dtype, copy=not _adopt)
-
-        self._c = ro(sphere_centers, float).reshape(-1, 3)
+                 meta: dict[str, Any] | None = None):
+        self._c = _ro(sphere_centers, float).reshape(-1, 3)
         m = len(self._c)
-        self._r = ro(sphere_radii, float).reshape(-1)
-        self._b = ro(sphere_body, np.int64).reshape(-1)
+        self._r = _ro(sphere_radii, float).reshape(-1)
+        self._b = _ro(sphere_body, np.int64).reshape(-1)
         if len(self._r) != m or len(self._b) != m:
             raise ValueError(f"sphere arrays disagree in length: {m} centres, {len(self._r)} radii, "
                              f"{len(self._b)} body ids")
-        self._bt = ro(body_template, np.int64).reshape(-1)
+        self._bt = _ro(body_template, np.int64).reshape(-1)
         n = len(self._bt)
-        self._com = ro(body_com, float).reshape(-1, 3)
-        self._q = ro(body_quat, float).reshape(-1, 4)
+        self._com = _ro(body_com, float).reshape(-1, 3)
+        self._q = _ro(body_quat, float).reshape(-1, 4)
         if len(self._com) != n or len(self._q) != n:
             raise ValueError(f"body arrays disagree in length: {n} templates, {len(self._com)} centres of mass, "
                              f"{len(self._q)} quaternions")
@@ -106,7 +98,7 @@ class Packing:
         self._templates = tuple(templates)
         if n and (self._bt.min() < 0 or self._bt.max() >= len(self._templates)):
             raise ValueError("body_template refers to a template that does not exist")
-        self._scale = ro(np.ones(n) if body_scale is None else body_scale, float).reshape(-1)
+        self._scale = _ro(np.ones(n) if body_scale is None else body_scale, float).reshape(-1)
         if len(self._scale) != n:
             raise ValueError("body_scale must have one entry per body")
         self._walls = _ro(np.zeros((0, 4)) if walls is None else walls, float).reshape(-1, 4)
@@ -115,10 +107,10 @@ class Packing:
         if contact_offset is None:
             contact_offset = np.zeros(n + 1, dtype=np.int64)
             contact_sphere = contact_kind = contact_index = np.zeros(0, dtype=np.int64)
-        self._co = ro(contact_offset, np.int64)
-        self._cs = ro(contact_sphere, np.int64)
-        self._ck = ro(contact_kind, np.int64)
-        self._ci = ro(contact_index, np.int64)
+        self._co = _ro(contact_offset, np.int64)
+        self._cs = _ro(contact_sphere, np.int64)
+        self._ck = _ro(contact_kind, np.int64)
+        self._ci = _ro(contact_index, np.int64)
         if len(self._co) != n + 1 or not (len(self._cs) == len(self._ck) == len(self._ci) == self._co[-1]):
             raise ValueError("contact CSR arrays are inconsistent")
         self.engine = str(engine)
