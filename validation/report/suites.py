@@ -6,7 +6,7 @@
            small DEM-toward-SDBD sweep, refused unstable settings, cheap extreme cases.
 ``medium`` quick plus larger DEM beds, the LIGGGHTS stiffness series to 10¹⁰ Pa, a wider sweep.
 ``full``   the whole issue: SDBD ≥ 10⁴ (up to 10⁵) bodies per scene with size series, DEM as large
-           as a few-hour budget allows, E = 10⁶…10¹⁰ Pa in both engines, the full sweep, all extremes
+           as a few-hour budget allows, E = 10⁶…10¹⁰ Pa in both engines, the full sweep (LIGGGHTS), all extremes
            at the sizes of the issue (1:50, aspect 50, 2 000-sphere agglomerates, 10⁷ spheres).
 ``tiny``   two SDBD tasks for the tests (seconds).
 
@@ -254,10 +254,13 @@ def full():
         tasks += _stiffness(engine, "sphere-mono", 500, 6.0, (6, 7, 8, 9, 10), timeout=6 * 3600)
         tasks += _stiffness(engine, "rod-3", 250, 7.0, (6, 7, 8, 9, 10), timeout=6 * 3600)
         tasks += _refusals(engine, "sphere-mono", 500, 6.0)
-        for name, n, base in (("sphere-mono", 500, 6.0), ("rod-3", 250, 7.0)):
-            tasks += _sweep(engine, name, n, base, (0.1, 0.5, 1.0, 2.0), (0.0,), ("batch",), timeout=4 * 3600)
-            tasks += _sweep(engine, name, n, base, (1.0,), (0.1, 0.3, 1.0), ("batch",), timeout=4 * 3600)
-            tasks += _sweep(engine, name, n, base, (0.5, 1.0), (0.0, 0.3), ("rain",), timeout=4 * 3600)
+    # the DEM-toward-SDBD sweep in LIGGGHTS only: YADE's 22 sweep runs cost ~3× LIGGGHTS' and did
+    # not fit the few-hour budget of this suite on 2 cores (YADE is compared with SDBD and LIGGGHTS
+    # in every scene, the size series and the stiffness series)
+    for name, n, base in (("sphere-mono", 500, 6.0), ("rod-3", 250, 7.0)):
+        tasks += _sweep("liggghts", name, n, base, (0.1, 0.5, 1.0, 2.0), (0.0,), ("batch",), timeout=4 * 3600)
+        tasks += _sweep("liggghts", name, n, base, (1.0,), (0.1, 0.3, 1.0), ("batch",), timeout=4 * 3600)
+        tasks += _sweep("liggghts", name, n, base, (0.5, 1.0), (0.0, 0.3), ("rain",), timeout=4 * 3600)
     for name, n, base in (("sphere-mono", 500, 6.0), ("rod-3", 250, 7.0)):
         tasks.append(_sdbd_matched(name, n, base))
     tasks += _extremes(full=True)
