@@ -239,11 +239,14 @@ def full():
                  "dimer": (1000, 10.0), "rod-3": (1000, 11.0), "rod-4": (800, 11.0), "spiky-2": (300, 12.0),
                  "cube-2": (300, 12.0), "tetrapod": (300, 12.0), "agglomerate": (150, 14.0),
                  "sphere-mono-box": (2000, 10.0)}
+    # the 1:2 mixture is inserted at half the usual density: at 0.2 LIGGGHTS could place only
+    # 1456 of the 1500 bodies in its insertion region (both engines get the same setting)
+    sparse = {"sphere-bi12": {"insert_fraction": 0.1}}
     for name, (n, base) in dem_sizes.items():
         tasks.append(_sdbd_matched(name, n, base))
         for engine in ("liggghts", "yade"):
             tasks.append(_dem(engine, name, n, base, params={"E": 1e7}, timeout=4 * 3600,
-                              checks={"overlap_max": 0.05}))
+                              checks={"overlap_max": 0.05}, settings=sparse.get(name)))
     # DEM statistical error against bed size (and wall time)
     for name, sizes in (("sphere-mono", ((500, 6.0), (1000, 8.0), (4000, 14.0))),
                         ("rod-3", ((250, 7.0), (500, 8.0), (2000, 14.0)))):
