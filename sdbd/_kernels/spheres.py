@@ -193,6 +193,27 @@ def _consider(t, j, sx, sy, best, tie_eps, ties, ntie):
     return best, ntie
 
 
+
+@njit(cache=True, nogil=True, inline="always")
+def _top_layer(col_top, i0, i1, j0, j1, nx, ny, perx, pery, lx, ly, z0, hz, kz1):
+    """``kz1`` lowered to the highest grid layer that holds a sphere centre in the columns
+    ``[i0, i1] × [j0, j1]``: every sphere centre of a column lies below its ``col_top`` (the
+    highest ``z + r``), so the layers above hold nothing and the scan skips them (the spheres met,
+    and their order, are unchanged)."""
+    top = -np.inf
+    for jj in range(j0, j1 + 1):
+        jw, _ = wrap_index(jj, ny, pery, ly)
+        for ii in range(i0, i1 + 1):
+            iw, _ = wrap_index(ii, nx, perx, lx)
+            t = col_top[jw * nx + iw]
+            if t > top:
+                top = t
+    if top == -np.inf:
+        return -1
+    kt = int(math.floor((top - z0) / hz))
+    return kt if kt < kz1 else kz1
+
+
 # ------------------------------------------------------------------------- the loop
 @njit(cache=True, nogil=True)
 def run_spheres(k0, k1, seed, iparams, fparams, tpl_rad, tpl_cum, tpl_size_kind, tpl_size_par, tpl_bound,
@@ -578,6 +599,7 @@ def run_spheres(k0, k1, seed, iparams, fparams, tpl_rad, tpl_cum, tpl_size_kind,
                             kz0 = 0
                         if kz1 > nz - 1:
                             kz1 = nz - 1
+                        kz1 = _top_layer(col_top, i0, i1, j0, j1, nx, ny, perx, pery, lx, ly, z0, hz, kz1)
                         ncand = 0
                         for kz in range(kz0, kz1 + 1):
                             for jj in range(j0, j1 + 1):
@@ -672,6 +694,7 @@ def run_spheres(k0, k1, seed, iparams, fparams, tpl_rad, tpl_cum, tpl_size_kind,
                             kz0 = 0
                         if kz1 > nz - 1:
                             kz1 = nz - 1
+                        kz1 = _top_layer(col_top, i0, i1, j0, j1, nx, ny, perx, pery, lx, ly, z0, hz, kz1)
                         ncand = 0
                         for kz in range(kz0, kz1 + 1):
                             for jj in range(j0, j1 + 1):
