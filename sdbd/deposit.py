@@ -347,35 +347,40 @@ def _to_packing(scene: Scene, state: _State, t_setup: float, t_run: float) -> Pa
                    scene.periodic, state.templates, body_scale=state.body_scale, walls=scene.wall_array(),
                    fixed_centers=scene.fixed_centers, fixed_radii=scene.fixed_radii,
                    contact_offset=state.contact_off, contact_sphere=csph, contact_kind=kind,
-                   contact_index=index, engine="sdbd", meta=meta)
+                   contact_index=index, engine="sdbd", meta=meta, copy=False)
 
 
 def _to_packing_spheres(scene: Scene, state: _State, t_setup: float, t_run: float) -> Packing:
-    """:func:`_to_packing` for the single-sphere kernel's lean state."""
+    """:func:`_to_packing` for the single-sphere kernel's lean state.
+
+    The engine's buffers are handed over (``copy=False``) and constant columns are broadcast
+    until the Packing materialises them once: at 10^7 spheres every extra array is ~1 s of
+    page faults and filling on this kind of machine."""
     _, _, motion = _kernels()
     f0 = state.n_fixed0
     nf = int(state.nfix[0])
     n = scene.count
-    # views where possible: Packing copies every array it is given
     pos = state.fpos[f0:nf]
     rad = state.frad[f0:nf]
     body = np.arange(n, dtype=np.int64)
-    body_tpl = state.body_tpl if len(state.body_tpl) else np.zeros(n, dtype=np.int64)
-    body_scale = state.body_scale if len(state.body_scale) else np.ones(n)
-    quat = np.zeros((n, 4))
-    quat[:, 0] = 1.0
+    body_tpl = state.body_tpl if len(state.body_tpl) else np.broadcast_to(np.int64(0), (n,))
+    body_scale = state.body_scale if len(state.body_scale) else np.broadcast_to(1.0, (n,))
+    quat = np.broadcast_to(np.array([1.0, 0.0, 0.0, 0.0]), (n, 4))
     coff = state.contact_off
     nc = int(coff[-1])
     other = state.contact_other[:nc]
     csph = np.repeat(body, np.diff(coff))
-    index = other.astype(np.int64)
-    kind = np.full(nc, CONTACT_SPHERE, dtype=np.int64)
     if f0 or (nc and other.min() < 0):
+        index = other.astype(np.int64)
+        kind = np.full(nc, CONTACT_SPHERE, dtype=np.int64)
         kind[other < f0] = CONTACT_FIXED
         kind[other < 0] = CONTACT_WALL
         index[other >= f0] -= f0
         wall = other < 0
         index[wall] = -1 - index[wall]
+    else:
+        index = other
+        kind = np.broadcast_to(np.int64(CONTACT_SPHERE), (nc,))
     counters = {name: int(v) for name, v in zip(motion.COUNTER_NAMES, state.counters)}
     meta = {
         "scene": scene.to_dict(), "counters": counters, "run_seconds": t_run, "setup_seconds": t_setup,
@@ -386,4 +391,4 @@ def _to_packing_spheres(scene: Scene, state: _State, t_setup: float, t_run: floa
                    scene.periodic, state.templates, body_scale=body_scale, walls=scene.wall_array(),
                    fixed_centers=scene.fixed_centers, fixed_radii=scene.fixed_radii,
                    contact_offset=coff, contact_sphere=csph, contact_kind=kind,
-                   contact_index=index, engine="sdbd", meta=meta)
+                   contact_index=index, engine="sdbd", meta=meta, copy=False)

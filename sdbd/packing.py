@@ -21,8 +21,13 @@ _REQUIRED = ("sphere_centers", "sphere_radii", "sphere_body", "body_template", "
              "box", "periodic")
 
 
-def _ro(a, dtype=None) -> np.ndarray:
-    arr = np.array(a, dtype=dtype, copy=True)
+def _ro_array(a, dtype=None, copy: bool = True) -> np.ndarray:
+    """A read-only array of ``a``: a copy, or with ``copy=False`` ``a`` itself (a read-only view
+    of it) when it is already a C-contiguous array of ``dtype``."""
+    if not copy and isinstance(a, np.ndarray) and a.flags.c_contiguous and (dtype is None or a.dtype == dtype):
+        arr = a.view()
+    else:
+        arr = np.array(a, dtype=dtype, copy=True, order="C")
     arr.flags.writeable = False
     return arr
 
@@ -70,47 +75,54 @@ class Packing:
     engine : str
     meta : dict
         JSON-serialisable: scene, counters, run time, versions, settings.
+    copy : bool, default True
+        Copy every array (the default). With ``False``, an array that is already C-contiguous and
+        of the stored dtype (float64 for coordinates, int64 for indices) is kept as a read-only
+        view instead: for callers that hand over arrays they no longer use (the engine, the
+        loader), which saves allocating and filling a second copy of a large bed. The caller
+        must not write to those arrays afterwards.
     """
 
     def __init__(self, sphere_centers, sphere_radii, sphere_body, body_template, body_com, body_quat,
                  box, periodic, templates: Sequence[Template], *, body_scale=None, walls=None,
                  fixed_centers=None, fixed_radii=None, contact_offset=None, contact_sphere=None,
                  contact_kind=None, contact_index=None, engine: str = "sdbd",
-                 meta: dict[str, Any] | None = None):
-        self._c = _ro(sphere_centers, float).reshape(-1, 3)
+                 meta: dict[str, Any] | None = None, copy: bool = True):
+        self._c = _ro_array(sphere_centers, float, copy=copy).reshape(-1, 3)
         m = len(self._c)
-        self._r = _ro(sphere_radii, float).reshape(-1)
-        self._b = _ro(sphere_body, np.int64).reshape(-1)
+        self._r = _ro_array(sphere_radii, float, copy=copy).reshape(-1)
+        self._b = _ro_array(sphere_body, np.int64, copy=copy).reshape(-1)
         if len(self._r) != m or len(self._b) != m:
             raise ValueError(f"sphere arrays disagree in length: {m} centres, {len(self._r)} radii, "
                              f"{len(self._b)} body ids")
-        self._bt = _ro(body_template, np.int64).reshape(-1)
+        self._bt = _ro_array(body_template, np.int64, copy=copy).reshape(-1)
         n = len(self._bt)
-        self._com = _ro(body_com, float).reshape(-1, 3)
-        self._q = _ro(body_quat, float).reshape(-1, 4)
+        self._com = _ro_array(body_com, float, copy=copy).reshape(-1, 3)
+        self._q = _ro_array(body_quat, float, copy=copy).reshape(-1, 4)
         if len(self._com) != n or len(self._q) != n:
             raise ValueError(f"body arrays disagree in length: {n} templates, {len(self._com)} centres of mass, "
                              f"{len(self._q)} quaternions")
         if m and (self._b.min() < 0 or self._b.max() >= n):
             raise ValueError("sphere_body refers to a body that does not exist")
-        self._box = _ro(box, float).reshape(2)
-        self._per = _ro(periodic, bool).reshape(2)
+        self._box = _ro_array(box, float, copy=copy).reshape(2)
+        self._per = _ro_array(periodic, bool, copy=copy).reshape(2)
         self._templates = tuple(templates)
         if n and (self._bt.min() < 0 or self._bt.max() >= len(self._templates)):
             raise ValueError("body_template refers to a template that does not exist")
-        self._scale = _ro(np.ones(n) if body_scale is None else body_scale, float).reshape(-1)
+        self._scale = _ro_array(np.ones(n) if body_scale is None else body_scale, float, copy=copy).reshape(-1)
         if len(self._scale) != n:
             raise ValueError("body_scale must have one entry per body")
-        self._walls = _ro(np.zeros((0, 4)) if walls is None else walls, float).reshape(-1, 4)
-        self._fc = _ro(np.zeros((0, 3)) if fixed_centers is None else fixed_centers, float).reshape(-1, 3)
-        self._fr = _ro(np.zeros(0) if fixed_radii is None else fixed_radii, float).reshape(-1)
+        self._walls = _ro_array(np.zeros((0, 4)) if walls is None else walls, float, copy=copy).reshape(-1, 4)
+        self._fc = _ro_array(np.zeros((0, 3)) if fixed_centers is None else fixed_centers, float,
+                             copy=copy).reshape(-1, 3)
+        self._fr = _ro_array(np.zeros(0) if fixed_radii is None else fixed_radii, float, copy=copy).reshape(-1)
         if contact_offset is None:
             contact_offset = np.zeros(n + 1, dtype=np.int64)
             contact_sphere = contact_kind = contact_index = np.zeros(0, dtype=np.int64)
-        self._co = _ro(contact_offset, np.int64)
-        self._cs = _ro(contact_sphere, np.int64)
-        self._ck = _ro(contact_kind, np.int64)
-        self._ci = _ro(contact_index, np.int64)
+        self._co = _ro_array(contact_offset, np.int64, copy=copy)
+        self._cs = _ro_array(contact_sphere, np.int64, copy=copy)
+        self._ck = _ro_array(contact_kind, np.int64, copy=copy)
+        self._ci = _ro_array(contact_index, np.int64, copy=copy)
         if len(self._co) != n + 1 or not (len(self._cs) == len(self._ck) == len(self._ci) == self._co[-1]):
             raise ValueError("contact CSR arrays are inconsistent")
         self.engine = str(engine)
@@ -214,7 +226,7 @@ class Packing:
                    walls=d.get("walls"), fixed_centers=d.get("fixed_centers"), fixed_radii=d.get("fixed_radii"),
                    contact_offset=d.get("contact_offset"), contact_sphere=d.get("contact_sphere"),
                    contact_kind=d.get("contact_kind"), contact_index=d.get("contact_index"),
-                   engine=str(d.get("engine", "sdbd")), meta=meta)
+                   engine=str(d.get("engine", "sdbd")), meta=meta, copy=False)
 
     def __repr__(self) -> str:
         return (f"Packing(engine={self.engine!r}, bodies={self.n_bodies}, spheres={self.n_spheres}, "

@@ -54,3 +54,43 @@ def test_inconsistent_arrays_are_refused():
                 (True, True), t)
     with pytest.raises(ValueError, match="body that does not exist"):
         Packing(np.zeros((1, 3)), np.ones(1), [3], [0], np.zeros((1, 3)), [[1, 0, 0, 0]], (1, 1), (True, True), t)
+
+
+def _array_properties(p):
+    return {k: getattr(p, k) for k in ("sphere_centers", "sphere_radii", "sphere_body", "body_template", "body_com",
+                                       "body_quat", "body_scale", "box", "periodic", "walls", "fixed_centers",
+                                       "fixed_radii", "contact_offset", "contact_sphere", "contact_kind",
+                                       "contact_index")}
+
+
+def test_copy_false_keeps_matching_arrays_and_copies_the_rest():
+    c = np.arange(12, dtype=float).reshape(4, 3)
+    r = np.full(4, 0.5)
+    tpl = sdbd.parse_shape("sphere")
+    quat = np.broadcast_to(np.array([1.0, 0, 0, 0]), (4, 4))
+    kept = Packing(c, r, np.arange(4), np.zeros(4, np.int32), c, quat, (5, 5), (True, True), [tpl], copy=False)
+    copied = Packing(c, r, np.arange(4), np.zeros(4, np.int32), c, quat, (5, 5), (True, True), [tpl])
+    assert np.shares_memory(kept.sphere_centers, c) and np.shares_memory(kept.sphere_radii, r)
+    assert not np.shares_memory(copied.sphere_centers, c) and not np.shares_memory(copied.sphere_radii, r)
+    # another dtype (int32 template ids) or a broadcast view is materialised, C-contiguous
+    assert kept.body_template.dtype == np.int64
+    for p in (kept, copied):
+        for name, a in _array_properties(p).items():
+            assert a.flags.c_contiguous and not a.flags.writeable, name
+        assert np.array_equal(p.body_quat, np.tile([1.0, 0, 0, 0], (4, 1)))
+    c[0, 0] = 99.0  # the kept view follows its owner: that is what copy=False promises (and warns of)
+    assert kept.sphere_centers[0, 0] == 99.0 and copied.sphere_centers[0, 0] == 0.0
+
+
+@pytest.mark.parametrize("shape", ["sphere", "rod:3"])
+def test_deposit_hands_over_c_contiguous_read_only_arrays(shape):
+    p = sdbd.deposit(sdbd.Scene.periodic_box(sdbd.parse_shape(shape), 200, (6, 6), seed=2))
+    for name, a in _array_properties(p).items():
+        assert a.flags.c_contiguous and not a.flags.writeable, name
+    ref = Packing(*(getattr(p, k) for k in ("sphere_centers", "sphere_radii", "sphere_body", "body_template",
+                                            "body_com", "body_quat", "box", "periodic")), p.templates,
+                  body_scale=p.body_scale, walls=p.walls, contact_offset=p.contact_offset,
+                  contact_sphere=p.contact_sphere, contact_kind=p.contact_kind, contact_index=p.contact_index)
+    for name, a in _array_properties(ref).items():
+        b = getattr(p, name)
+        assert a.dtype == b.dtype and np.array_equal(a, b), name
