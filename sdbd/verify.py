@@ -290,18 +290,56 @@ def _images(points: np.ndarray, box: np.ndarray, periodic: np.ndarray, cut: floa
     return pos, src, shift
 
 
-def _pairs(query: np.ndarray, ext: np.ndarray, r: float, chunk: int = 50_000):
-    """All ``(i, j)`` with ``|query[i] - ext[j]| <= r`` (chunked to bound memory)."""
-    if len(query) == 0 or len(ext) == 0 or not r > 0:
-        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
-    tree = cKDTree(ext)
-    out_i, out_j = [], []
-    for s in range(0, len(query), chunk):
-        sub = cKDTree(query[s:s + chunk])
-        m = sub.sparse_distance_matrix(tree, r, output_type="ndarray")
-        out_i.append(m["i"].astype(np.int64) + s)
-        out_j.append(m["j"].astype(np.int64))
-    return np.concatenate(out_i), np.concatenate(out_j)
+def _size_classes(r: np.ndarray) -> np.ndarray:
+    """Radius class of every sphere: classes are factors of two in radius, so that a pair search
+    between two classes needs a cutoff at most twice the largest pair's contact distance."""
+    if len(r) == 0:
+        return np.zeros(0, dtype=np.int64)
+    return np.floor(np.log2(r / r.min())).astype(np.int64)
+
+
+def _touching_pairs(query: np.ndarray, q_rad: np.ndarray, targets: np.ndarray, t_rad: np.ndarray, box, per,
+                    slack: float, chunk: int = 50_000):
+    """Every pair ``(i, j)`` of a query sphere and an image of a target sphere whose centres are
+    at most ``slack · (q_rad[i] + t_rad[j])`` apart.
+
+    Returns ``(i, ext, src)``: the query index of each pair, the image centre and the target
+    index. Targets are wrapped points; images are taken across the periodic axes. The search
+    runs per pair of radius classes with that pair's own cutoff: one cutoff set by the largest
+    spheres would make every small sphere a neighbour of every other (at a 1:50 size ratio,
+    10^5 small spheres gave all pairs and ran out of memory). Pairs come sorted by
+    ``(i, src, image)`` whatever the class split.
+    """
+    empty = (np.zeros(0, dtype=np.int64), np.zeros((0, 3)), np.zeros(0, dtype=np.int64))
+    if len(query) == 0 or len(targets) == 0:
+        return empty
+    classes = _size_classes(np.concatenate([q_rad, t_rad]))  # one scale for both sets
+    qc, tc = classes[:len(q_rad)], classes[len(q_rad):]
+    q_max = {int(c): float(q_rad[qc == c].max()) for c in np.unique(qc)}
+    out_i, out_p, out_s = [], [], []
+    for b in np.unique(tc):
+        sel_t = np.flatnonzero(tc == b)
+        rb = float(t_rad[sel_t].max())
+        cut_b = slack * (rb + max(q_max.values()))
+        ext, src, _ = _images(targets[sel_t], box, per, cut_b)
+        src = sel_t[src]
+        tree = cKDTree(ext)
+        for a, ra in q_max.items():
+            sel_q = np.flatnonzero(qc == a)
+            cut = slack * (ra + rb)
+            for s0 in range(0, len(sel_q), chunk):
+                rows = sel_q[s0:s0 + chunk]
+                m = cKDTree(query[rows]).sparse_distance_matrix(tree, cut, output_type="ndarray")
+                i, j = rows[m["i"]], m["j"].astype(np.int64)
+                keep = m["v"] <= slack * (q_rad[i] + t_rad[src[j]])
+                out_i.append(i[keep])
+                out_p.append(ext[j[keep]])
+                out_s.append(src[j[keep]])
+    if not out_i:
+        return empty
+    i, pts, src = np.concatenate(out_i), np.concatenate(out_p), np.concatenate(out_s)
+    order = np.lexsort((pts[:, 1], pts[:, 0], src, i))
+    return i[order], pts[order], src[order]
 
 
 def _unit(v):
@@ -400,8 +438,8 @@ def check_packing(packing, *, overlap_bound: float = 2e-8, contact_tol: float | 
 
     Notes
     -----
-    See the module docstring for the exact rules. The cost is one kd-tree pair search plus a
-    small vectorised test per body (all its candidate motions × contacts × two steps at once).
+    See the module docstring for the exact rules. The cost is a kd-tree pair search per pair of radius
+    classes (factors of two) plus a small vectorised test per body (all its candidate motions × contacts × two steps at once).
     """
     if contact_tol is None:
         try:
@@ -432,24 +470,18 @@ def check_packing(packing, *, overlap_bound: float = 2e-8, contact_tol: float | 
     rmax = float(R.max()) if M else 0.0
     rmax_f = float(FR.max()) if NF else 0.0
     slack = 1.0 + max(contact_tol, 0.0) + 1e-9
-    cut_bb = 2.0 * rmax * slack
-    cut_bf = (rmax + rmax_f) * slack
     # body-body: query every body sphere against all images of body spheres
-    ext, src, sh = _images(Y, box, per, cut_bb)
-    qi, qj = _pairs(Y, ext, cut_bb)
-    sj = src[qj]
+    qi, e_bb, sj = _touching_pairs(Y, R, Y, R, box, per, slack)
     keep = B[sj] < B[qi]  # each pair of different bodies once: the later body is the mover
-    qi, qj, sj = qi[keep], qj[keep], sj[keep]
-    d_bb = ext[qj] - Y[qi]
+    qi, e_bb, sj = qi[keep], e_bb[keep], sj[keep]
+    d_bb = e_bb - Y[qi]
     gap_bb = np.linalg.norm(d_bb, axis=1) - R[qi] - R[sj]
     q_bb = X[qi] + d_bb  # obstacle centre in the mover's (unwrapped) frame
     key_bb = _sphere_key(sj, q_bb - Y[sj], box, per)
     # body-fixed
     if NF and M:
-        extf, srcf, _ = _images(YF, box, per, cut_bf)
-        fi, fj = _pairs(Y, extf, cut_bf)
-        sf = srcf[fj]
-        d_bf = extf[fj] - Y[fi]
+        fi, e_bf, sf = _touching_pairs(Y, R, YF, FR, box, per, slack)
+        d_bf = e_bf - Y[fi]
         gap_bf = np.linalg.norm(d_bf, axis=1) - R[fi] - FR[sf]
         q_bf = X[fi] + d_bf
         key_bf = _sphere_key(M + sf, q_bf - YF[sf], box, per)

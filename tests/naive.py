@@ -494,3 +494,20 @@ def select(c, P, A, contacts):
     allowed = [(v["steep"], i) for i, (mo, v) in enumerate(verdicts) if v["allowed"]]
     best = verdicts[min(allowed)[1]][0] if allowed else None
     return best, verdicts, pivots, groups
+
+
+def touching_pairs(query, q_rad, targets, t_rad, box, per, slack):
+    """Every (query i, target j, image shift) with |q_i - (t_j + shift)| <= slack (r_i + r_j), by
+    trying every pair and every image shift up to the largest reach plus one box length (slow
+    twin of ``sdbd.verify._touching_pairs``). Returns a sorted list of ``(i, j, x, y, z)``."""
+    out = []
+    reach = slack * (max(q_rad) + max(t_rad))
+    kx_max, ky_max = (int(np.ceil(reach / box[a])) + 1 if per[a] else 0 for a in (0, 1))
+    shifts = [(kx * box[0], ky * box[1]) for kx in range(-kx_max, kx_max + 1) for ky in range(-ky_max, ky_max + 1)]
+    for i in range(len(query)):
+        for j in range(len(targets)):
+            for sx, sy in shifts:
+                p = np.array([targets[j, 0] + sx, targets[j, 1] + sy, targets[j, 2]])
+                if np.linalg.norm(query[i] - p) <= slack * (q_rad[i] + t_rad[j]):
+                    out.append((i, j, p[0], p[1], p[2]))
+    return sorted(out)

@@ -357,3 +357,40 @@ def test_checker_agrees_with_the_engine_rule_on_random_bodies(body):
     assume(rep.n_overlaps == 0 and rep.n_contacts == body.nk)
     event("stable" if kind < 0 else "moving")
     assert (rep.n_unstable == 0) == (kind < 0), (kind, rep.summary())
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.sampled_from([1.0, 3.0, 50.0]), st.booleans())
+def test_checker_pair_search_finds_exactly_the_touching_pairs(seed, ratio, fixed):
+    """The checker's pair search (per pair of radius classes) against trying every pair and image."""
+    from sdbd.verify import _touching_pairs, _wrap
+    rng = np.random.default_rng(seed)
+    box, per = np.array([7.0, 5.0]), np.array([True, bool(seed % 2)])
+    n = 40
+    r = np.where(rng.random(n) < 0.2, 0.5 * ratio / 4, 0.5) * rng.uniform(0.8, 1.2, n)
+    q = _wrap(rng.uniform([0, 0, 0], [7, 5, 4], (n, 3)), box, per)
+    if fixed:
+        t_rad = rng.uniform(0.2, 1.5, 15)
+        t = _wrap(rng.uniform([0, 0, 0], [7, 5, 1], (15, 3)), box, per)
+    else:
+        t, t_rad = q, r
+    i, pts, src = _touching_pairs(q, r, t, t_rad, box, per, slack=1.3)
+    got = sorted((int(a), int(b), *map(float, p)) for a, b, p in zip(i, src, pts))
+    want = naive.touching_pairs(q, r, t, t_rad, box, per, 1.3)
+    assert len(got) == len(want)
+    for g, w in zip(got, want):
+        assert g[:2] == w[:2] and np.allclose(g[2:], w[2:], atol=1e-12)
+
+
+def test_checker_on_a_one_to_fifty_bed_matches_the_single_cutoff_search(monkeypatch):
+    """Size classes change how pairs are found, not which: the report is the same as with one
+    class (one cutoff set by the largest sphere, the old search)."""
+    import sdbd.verify as verify
+    sc = Scene.periodic_box([(parse_shape("sphere", diameter=0.1), 0.998), (parse_shape("sphere", diameter=5.0), 0.002)],
+                            2000, (6.0, 6.0), seed=3)
+    p = sdbd.deposit(sc)
+    rep = check_packing(p)
+    assert rep.ok, rep.summary()
+    monkeypatch.setattr(verify, "_size_classes", lambda r: np.zeros(len(r), dtype=np.int64))
+    one = check_packing(p)
+    assert rep.summary() == one.summary()
