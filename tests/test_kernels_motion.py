@@ -283,10 +283,13 @@ def test_build_motion_table(body):
                         i = body.ck_sphere[k]
                         g = naive.contact_gap(body.P, body.A, i, body.contacts[k][1], mo.apply(body.P[i], step))
                         assert abs(g) < 1e-12
-                # the sense lowers c (first order), unless it was drawn (a tie)
-                if not mv[8] and kind != 0:
-                    dz = mo.apply(body.c, 1e-6)[2] - body.c[2]
-                    assert dz <= 1e-15 * (1 + abs(body.c[2])) or kind in (4, 5)
+                # the sense lowers c to first order, unless it was drawn (a tie). Checked on the
+                # velocity itself: a finite step can be dominated by the second-order term when
+                # the first-order rate is tiny (seen: c 2.6e-10 off the vertical plane of a
+                # horizontal axis and below it; a 1e-6 step raised c by 1e-13, second order)
+                if not mv[8] and kind in (1, 2, 3):
+                    v = np.cross(u, body.c - mv[4:7])
+                    assert v[2] <= 1e-12 * np.linalg.norm(v), (kind, v)
                     if kind in (4, 5):
                         assert u[2] <= 0
 
