@@ -3,6 +3,12 @@
 numba's on-disk cache (``cache=True``) keys each function on its own file only, so a change
 in a kernel that another kernel calls would leave a stale compiled caller. On import we hash
 every kernel source and drop the cached machine code when the hash changed.
+
+Every kernel is compiled with ``error_model="numpy"``: a float division by zero gives the IEEE
+inf/nan instead of raising, which removes a zero test and branch from every division of the hot
+loops (~4 % of a sphere run). Nothing relies on the exception: degenerate geometry (a zero
+axis, a zero-length chord, a body vertically above its pivot) is tested for explicitly before
+any division it would cause, as the spec requires.
 """
 from __future__ import annotations
 

@@ -23,7 +23,7 @@ EV_RELEASE = 2
 EV_BOTTOM = 3
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def rotation_limit(kind, g1, g2, mv, c, P, ck_sphere, ck_group, nk, g_other, g_sx, g_sy, fpos, walls, theta_eps):
     """Earliest release or bottom-of-arc angle of the rotation ``mv`` (kind 1, 2 or 3), and
     which of the two it is.
@@ -86,7 +86,7 @@ def rotation_limit(kind, g1, g2, mv, c, P, ck_sphere, ck_group, nk, g_other, g_s
     return lim, ev
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _contact_index(i, j, sx, sy, ck_sphere, ck_other, ck_sx, ck_sy, nk):
     for k in range(nk):
         if ck_sphere[k] == i and ck_other[k] == j and ck_sx[k] == sx and ck_sy[k] == sy:
@@ -94,7 +94,7 @@ def _contact_index(i, j, sx, sy, ck_sphere, ck_other, ck_sx, ck_sy, nk):
     return -1
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _consider(t, i, j, sx, sy, best, tie_eps, tie_i, tie_j, tie_sx, tie_sy, tie_t, ntie):
     """Keep the earliest event and every event within ``tie_eps`` of it (simultaneous
     contacts). Returns ``(best, ntie)``."""
@@ -120,7 +120,7 @@ def _consider(t, i, j, sx, sy, best, tie_eps, tie_i, tie_j, tie_sx, tie_sy, tie_
     return best, ntie
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def rotation_contacts(mv, lim, P, A, m, kept1, kept2, ck_sphere, ck_other, ck_sx, ck_sy, ck_group, nk,
                       gi, gf, head, nxt, fpos, frad, walls, cand_idx, cand_sx, cand_sy,
                       tie_i, tie_j, tie_sx, tie_sy, tie_t, theta_eps, tie_eps, counters):
@@ -196,7 +196,7 @@ def rotation_contacts(mv, lim, P, A, m, kept1, kept2, ck_sphere, ck_other, ck_sx
     return 0, best, ntie
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def translation_contacts(mv, lim, P, A, m, ck_sphere, ck_other, ck_sx, ck_sy, nk,
                          gi, gf, head, nxt, fpos, frad, walls, cand_idx, cand_sx, cand_sy,
                          tie_i, tie_j, tie_sx, tie_sy, tie_t, tie_eps, counters):

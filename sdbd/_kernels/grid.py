@@ -26,7 +26,7 @@ GRID_FULL = 2
 CAND_FULL = 3
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def cell_x(gi, gf, x):
     ix = int(math.floor((x - gf[0]) / gf[3]))
     nx = gi[0]
@@ -39,7 +39,7 @@ def cell_x(gi, gf, x):
     return ix
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def cell_y(gi, gf, y):
     iy = int(math.floor((y - gf[1]) / gf[4]))
     ny = gi[1]
@@ -52,13 +52,13 @@ def cell_y(gi, gf, y):
     return iy
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def cell_z(gf, z):
     iz = int(math.floor((z - gf[2]) / gf[5]))
     return iz if iz > 0 else 0
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def insert(gi, gf, head, nxt, col_top, pos, rad, j):
     """Insert fixed sphere ``j`` (already stored in ``pos``/``rad``). Returns False if the grid
     must grow upward first (nothing is changed then)."""
@@ -79,7 +79,7 @@ def insert(gi, gf, head, nxt, col_top, pos, rad, j):
     return True
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _axis_range(lo, hi, origin, h, n, periodic):
     i0 = int(math.floor((lo - origin) / h))
     i1 = int(math.floor((hi - origin) / h))
@@ -91,7 +91,7 @@ def _axis_range(lo, hi, origin, h, n, periodic):
     return i0, i1
 
 
-@njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, inline="always", error_model="numpy")
 def wrap_index(ii, n, periodic, length):
     """Wrapped cell index ``ii % n`` and image shift ``((ii - iw) // n) * length`` of the unwrapped
     cell index ``ii`` (``0.0`` shift on a non-periodic axis), without integer division in the
@@ -108,7 +108,7 @@ def wrap_index(ii, n, periodic, length):
     return ii, 0.0
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def gather(gi, gf, head, nxt, xlo, xhi, ylo, yhi, zlo, zhi, out_idx, out_sx, out_sy, start):
     """Append to ``out_*`` (from position ``start``) every fixed sphere whose centre lies in a
     cell overlapping the box, with the periodic shift of the image met. Returns the new count,
@@ -141,7 +141,7 @@ def gather(gi, gf, head, nxt, xlo, xhi, ylo, yhi, zlo, zhi, out_idx, out_sx, out
     return n
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def column_top(gi, gf, col_top, xlo, xhi, ylo, yhi):
     """Highest sphere top among the columns overlapping ``[xlo, xhi] × [ylo, yhi]``."""
     nx, ny = gi[0], gi[1]

@@ -37,7 +37,7 @@ GUARD_REDROP, GUARD_FREEZE, GUARD_ERROR = 0, 1, 2
 DEBUG = False
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _draw_body(st, tpl_cum, tpl_size_kind, tpl_size_par):
     u = rng.uniform(st)
     t = 0
@@ -57,7 +57,7 @@ def _draw_body(st, tpl_cum, tpl_size_kind, tpl_size_par):
     return t, scale
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _place(st, t, scale, q, tpl_pts, tpl_rad, tpl_off, region, walls, gi, gf, col_top, margin, rel, P, A, gx, gy):
     """Draw a horizontal position where the body fits and put it just above everything below.
     Returns ``(ok, m, cx, cy, cz)``."""
@@ -110,7 +110,7 @@ def _place(st, t, scale, q, tpl_pts, tpl_rad, tpl_off, region, walls, gi, gf, co
     return True, m, cx, cy, cz
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _group(ck_other, ck_sx, ck_sy, ck_group, nk, g_other, g_sx, g_sy):
     ng = 0
     for k in range(nk):
@@ -127,7 +127,7 @@ def _group(ck_other, ck_sx, ck_sy, ck_group, nk, g_other, g_sx, g_sy):
     return ng
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _apply(mv, step, P, m, c, q):
     for i in range(m):
         P[i, 0], P[i, 1], P[i, 2] = displace(mv, step, P[i, 0], P[i, 1], P[i, 2])
@@ -143,7 +143,7 @@ def _apply(mv, step, P, m, c, q):
             q[d] = qn[d] / nrm
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def run(k0, k1, seed, iparams, fparams, tpl_pts, tpl_rad, tpl_off, tpl_cum, tpl_size_kind, tpl_size_par, tpl_bound,
         region, walls, gi, gf, head, nxt, col_top, fpos, frad, nfix, body_tpl, body_scale, body_com, body_quat,
         body_off, contact_off, contact_sph, contact_other, counters, cand_idx, cand_sx, cand_sy, mcap,

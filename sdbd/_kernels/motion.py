@@ -62,13 +62,13 @@ COUNTER_NAMES = (
 )
 
 
-@njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, inline="always", error_model="numpy")
 def pivot_position(g, g_other, g_sx, g_sy, fpos):
     j = g_other[g]
     return fpos[j, 0] + g_sx[g], fpos[j, 1] + g_sy[g], fpos[j, 2]
 
 
-@njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, inline="always", error_model="numpy")
 def _rref(P, A, m, cx, cy, cz, ox, oy, oz):
     r = math.sqrt((cx - ox) ** 2 + (cy - oy) ** 2 + (cz - oz) ** 2)
     for i in range(m):
@@ -78,7 +78,7 @@ def _rref(P, A, m, cx, cy, cz, ox, oy, oz):
     return r
 
 
-@njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, inline="always", error_model="numpy")
 def velocity(mv, x, y, z):
     """Velocity and acceleration of the point ``x`` under motion ``mv`` at unit parameter rate
     scaled by ``1 / rref`` (so speeds are at most 1)."""
@@ -92,7 +92,7 @@ def velocity(mv, x, y, z):
     return vx * w, vy * w, vz * w, -px * w * w, -py * w * w, -pz * w * w
 
 
-@njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, inline="always", error_model="numpy")
 def displace(mv, step, x, y, z):
     """Position of ``x`` after the motion by ``step`` (radians, or length for translations)."""
     if mv[0] == 0.0:
@@ -100,7 +100,7 @@ def displace(mv, step, x, y, z):
     return rotate_point(x, y, z, mv[4], mv[5], mv[6], mv[1], mv[2], mv[3], math.cos(step), math.sin(step))
 
 
-@njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, inline="always", error_model="numpy")
 def contact_gap(k, P, A, ck_sphere, ck_other, ck_sx, ck_sy, fpos, frad, walls, x, y, z):
     """Gap of contact ``k`` if its body sphere were centred at ``(x, y, z)``."""
     j = ck_other[k]
@@ -112,7 +112,7 @@ def contact_gap(k, P, A, ck_sphere, ck_other, ck_sx, ck_sy, fpos, frad, walls, x
     return walls[w, 0] * x + walls[w, 1] * y + walls[w, 2] * z - walls[w, 3] - a
 
 
-@njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, inline="always", error_model="numpy")
 def contact_rates(mv, k, P, A, ck_sphere, ck_other, ck_sx, ck_sy, fpos, frad, walls, bscale):
     """First and (normalised) second derivative of the gap of contact ``k`` along ``mv``."""
     i = ck_sphere[k]
@@ -133,7 +133,7 @@ def contact_rates(mv, k, P, A, ck_sphere, ck_other, ck_sx, ck_sy, fpos, frad, wa
     return g1, g2 * scale
 
 
-@njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, inline="always", error_model="numpy")
 def build_motion(kind, g1, g2, g_other, g_sx, g_sy, fpos, walls, c, P, A, m, tol, st):
     """Build the motion of ``kind`` for pivots ``g1``, ``g2``. Returns ``(ok, mv)`` with ``mv``
     a 9-tuple (see the module docstring; a tuple, so that trying candidates allocates nothing).
@@ -200,7 +200,7 @@ def build_motion(kind, g1, g2, g_other, g_sx, g_sy, fpos, walls, c, P, A, m, tol
     return True, (1.0, ux, uy, uz, sx, sy, sz, rref, drawn)
 
 
-@njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, inline="always", error_model="numpy")
 def evaluate(mv, kept1, kept2, c, P, A, ck_sphere, ck_other, ck_sx, ck_sy, ck_group, nk,
              fpos, frad, walls, bscale, tol_rate, tol_steep, trial):
     """Is ``mv`` allowed? Returns ``(allowed, steepness, n2, n3)``: the numbers of neutral
@@ -246,7 +246,7 @@ def evaluate(mv, kept1, kept2, c, P, A, ck_sphere, ck_other, ck_sx, ck_sy, ck_gr
     return True, steep, n2, n3
 
 
-@njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, inline="always", error_model="numpy")
 def pair_kind(g1, g2, g_other):
     """Kind and ordered pivots of the motion keeping pivots ``g1`` and ``g2`` (sphere first)."""
     s1 = g_other[g1] >= 0
@@ -260,7 +260,7 @@ def pair_kind(g1, g2, g_other):
     return 5, g1, g2
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def select(c, P, A, m, ck_sphere, ck_other, ck_sx, ck_sy, ck_group, nk, g_other, g_sx, g_sy, ng,
            fpos, frad, walls, bscale, tol_rate, tol_steep, trial, st, counters):
     """The steepest allowed motion. Returns ``(kind, g1, g2, mv)``; ``kind = -1`` when none is

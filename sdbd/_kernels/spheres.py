@@ -58,7 +58,7 @@ _INV53 = 1.0 / 9007199254740992.0
 
 
 # ------------------------------------------------------------------ scalar random stream
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def stream_state(seed, body, attempt):
     """The state of ``rng.stream(seed, body, attempt)`` as a scalar."""
     z = _mix(uint64(seed) + _GOLDEN)
@@ -67,7 +67,7 @@ def stream_state(seed, body, attempt):
     return z
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def next_uniform(s):
     """``rng.uniform`` on a scalar state: returns ``(new_state, u)``."""
     s = s + _GOLDEN
@@ -75,7 +75,7 @@ def next_uniform(s):
 
 
 # ------------------------------------------------------------ motion algebra (scalars)
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _vel(mv, x, y, z):
     """``motion.velocity`` (same arithmetic)."""
     if mv[0] == 0.0:
@@ -88,7 +88,7 @@ def _vel(mv, x, y, z):
     return vx * w, vy * w, vz * w, -px * w * w, -py * w * w, -pz * w * w
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _disp(mv, step, x, y, z):
     """``motion.displace`` (same arithmetic)."""
     if mv[0] == 0.0:
@@ -96,7 +96,7 @@ def _disp(mv, step, x, y, z):
     return rotate_point(x, y, z, mv[4], mv[5], mv[6], mv[1], mv[2], mv[3], math.cos(step), math.sin(step))
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _rates_sphere(mv, px, py, pz, fx, fy, fz, sx, sy, bscale, vx, vy, vz, ax, ay, az):
     """``motion.contact_rates`` for a fixed-sphere contact (same arithmetic); ``v``, ``a`` are
     ``_vel(mv, p)``, the same for every contact of a one-sphere body."""
@@ -109,7 +109,7 @@ def _rates_sphere(mv, px, py, pz, fx, fy, fz, sx, sy, bscale, vx, vy, vz, ax, ay
     return g1, g2 * scale
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _rates_wall(mv, m0, m1, m2, bscale, vx, vy, vz, ax, ay, az):
     scale = mv[7] if mv[0] != 0.0 else bscale
     g1 = m0 * vx + m1 * vy + m2 * vz
@@ -117,12 +117,12 @@ def _rates_wall(mv, m0, m1, m2, bscale, vx, vy, vz, ax, ay, az):
     return g1, g2 * scale
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _gap_sphere(x, y, z, qx, qy, qz, a, b):
     return math.sqrt((x - qx) ** 2 + (y - qy) ** 2 + (z - qz) ** 2) - a - b
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _build(kind, sx, sy, sz, tx, ty, tz, cx, cy, cz, px, py, pz, a, tol, s):
     """``motion.build_motion`` for kinds 0, 1, 2 and a one-sphere body. Returns
     ``(ok, mv, state)``."""
@@ -169,7 +169,7 @@ def _build(kind, sx, sy, sz, tx, ty, tz, cx, cy, cz, px, py, pz, a, tol, s):
     return True, (1.0, ux, uy, uz, sx, sy, sz, r, drawn), s
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _consider(t, j, sx, sy, best, tie_eps, ties, ntie):
     """``events._consider`` for one-sphere bodies; ``ties`` rows are ``(j, sx, sy, t)``."""
     if t > best + tie_eps:
@@ -194,7 +194,7 @@ def _consider(t, j, sx, sy, best, tie_eps, ties, ntie):
 
 
 
-@njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, inline="always", error_model="numpy")
 def _top_layer(col_top, i0, i1, j0, j1, nx, ny, perx, pery, lx, ly, z0, hz, kz1):
     """``kz1`` lowered to the highest grid layer that holds a sphere centre in the columns
     ``[i0, i1] × [j0, j1]``: every sphere centre of a column lies below its ``col_top`` (the
@@ -215,7 +215,7 @@ def _top_layer(col_top, i0, i1, j0, j1, nx, ny, perx, pery, lx, ly, z0, hz, kz1)
 
 
 # ------------------------------------------------------------------------- the loop
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def run_spheres(k0, k1, seed, iparams, fparams, tpl_rad, tpl_cum, tpl_size_kind, tpl_size_par, tpl_bound,
                 region, walls, gi, gf, head, nxt, col_top, fpos, frad, nfix, body_tpl, body_scale,
                 contact_off, contact_other, counters, given_xy, guard_ids):
