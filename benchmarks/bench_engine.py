@@ -100,7 +100,7 @@ def run_case(shape: str, n_spheres: int, seed: int, repeat: int, tenths: bool = 
         "spheres_per_s": p.n_spheres / cpu, "events_per_body": c["events"] / n_bodies,
         "bytes_per_sphere": p.meta["engine_bytes"] / p.n_spheres, "first_us": first * 1e6, "last_us": last * 1e6,
         "kernel": p.meta.get("kernel", "general"), "windows_per_body": c["search_windows"] / n_bodies,
-        "cand_per_body": c["candidates_examined"] / n_bodies,
+        "cand_per_body": c["candidates_examined"] / n_bodies, "packing": p,
     }
 
 
@@ -140,12 +140,30 @@ def check_fast_path(seed: int) -> bool:
     return ok
 
 
+def check_top(p, n_slab: int) -> bool:
+    """The invariants at the top of the tall bed: its last ``n_slab`` bodies by the independent
+    checker (``sdbd.verify.top_slab``: the earlier spheres they can touch are fixed spheres)."""
+    from sdbd.verify import check_packing, top_slab
+
+    t0 = time.perf_counter()
+    slab = top_slab(p, min(n_slab, p.n_bodies))
+    rep = check_packing(slab)
+    z = slab.sphere_centers[:, 2]
+    print(f"  top {slab.n_bodies} bodies (z {z.min():.1f} .. {z.max():.1f}, {len(slab.fixed_radii)} spheres below as "
+          f"fixed): {'ok' if rep.ok else 'FAILED'}: max overlap {rep.max_overlap:.2e} (bound {rep.overlap_bound:.0e}), "
+          f"{rep.n_overlaps} overlaps, {rep.n_unstable} unstable, {rep.n_bad_recorded} bad recorded contacts, "
+          f"{rep.n_contacts / slab.n_bodies:.4f} contacts/body [{time.perf_counter() - t0:.0f} s]", flush=True)
+    return rep.ok
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--spheres", type=int, default=1_000_000, help="monodisperse sphere count (default 10^6)")
     ap.add_argument("--beds", type=int, default=100_000, help="spheres per rod-4/spiky-3/cube-5 bed (default 10^5)")
     ap.add_argument("--big", action="store_true", help="also run the 10^7-sphere case (--big-spheres)")
     ap.add_argument("--big-spheres", type=int, default=10_000_000)
+    ap.add_argument("--slab", type=int, default=100_000,
+                    help="bodies at the top of the --big bed checked by sdbd.verify (default 10^5)")
     ap.add_argument("--ci", action="store_true", help="CI size: 40 000 spheres, 10 000-sphere beds, one repeat")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--repeat", type=int, default=2, help="runs per case (the fastest is reported)")
@@ -184,6 +202,9 @@ def main(argv=None) -> int:
               f"{r['spheres_per_s']:>10.0f} {tgt:>8} {r['events_per_body']:>7.2f} {r['windows_per_body']:>8.2f} "
               f"{r['cand_per_body']:>9.1f} {r['bytes_per_sphere']:>8.1f} {r['first_us']:>9.2f} {r['last_us']:>8.2f} "
               f"{r['last_us'] / r['first_us']:>10.2f}  {verdict}", flush=True)
+        if target is None:
+            ok_all &= check_top(r.pop("packing"), args.slab)
+        r.pop("packing", None)
     print("all targets met" if ok_all else "some targets not met (SHORT)")
     return 0
 

@@ -66,7 +66,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial import cKDTree
 
-__all__ = ["VerifyReport", "RigidityReport", "check_packing", "check_rigidity", "quaternion_matrix"]
+__all__ = ["VerifyReport", "RigidityReport", "check_packing", "check_rigidity", "quaternion_matrix", "top_slab"]
 
 #: relative level below which a change of the centre height or of a gap is "no change"
 ETA = 1e-9
@@ -409,6 +409,63 @@ def check_rigidity(packing, tol: float = 1e-9) -> RigidityReport:
     bad |= ~(qn <= tol)
     ids = tuple(int(i) for i in np.flatnonzero(bad))
     return RigidityReport(float(np.max(err)), float(np.max(rerr)), float(np.max(qn)), len(ids), ids, tol)
+
+
+def top_slab(packing, n_bodies: int):
+    """The last ``n_bodies`` bodies of a bed, as a packing of their own that :func:`check_packing`
+    checks exactly as in the whole bed: every sphere of an earlier body that can touch them
+    becomes a fixed boundary sphere (its top ``z + r`` at or above the slab's lowest sphere
+    bottom, so nothing a slab body touches is left out) and their recorded contacts are
+    re-indexed accordingly. For beds too tall to check whole (10^7 spheres): the top is where the
+    largest coordinates, hence the largest round-off, are.
+
+    Parameters
+    ----------
+    packing : Packing
+    n_bodies : int
+        Number of bodies at the end of the deposition order, ``1 <= n_bodies <= N``.
+
+    Returns
+    -------
+    Packing
+        Body ids ``0 .. n_bodies-1`` are bodies ``N - n_bodies ..`` of ``packing``
+        (``meta["slab_first_body"]``); the original fixed spheres come first among the fixed ones.
+    """
+    from .packing import CONTACT_FIXED, CONTACT_SPHERE, Packing
+
+    p = packing
+    N = p.n_bodies
+    if not 1 <= int(n_bodies) <= N:
+        raise ValueError(f"n_bodies must be between 1 and the bed's {N} bodies, got {n_bodies}")
+    k0 = N - int(n_bodies)
+    body = np.asarray(p.sphere_body)
+    first = int(np.searchsorted(body, k0))  # spheres are stored body by body
+    X, R = np.asarray(p.sphere_centers), np.asarray(p.sphere_radii)
+    bottom = float(np.min(X[first:, 2] - R[first:]))
+    below = np.flatnonzero(X[:first, 2] + R[:first] >= bottom - 1e-9 * max(1.0, abs(bottom)))
+    nf0 = len(p.fixed_radii)
+    fixed_c = np.concatenate([np.asarray(p.fixed_centers).reshape(-1, 3), X[below]])
+    fixed_r = np.concatenate([np.asarray(p.fixed_radii), R[below]])
+    as_fixed = np.full(first, -1, dtype=np.int64)
+    as_fixed[below] = nf0 + np.arange(len(below))
+    co = np.asarray(p.contact_offset)
+    c0 = int(co[k0])
+    kind = np.array(p.contact_kind[c0:], dtype=np.int64)
+    index = np.array(p.contact_index[c0:], dtype=np.int64)
+    sph = np.asarray(p.contact_sphere[c0:]) - first
+    earlier = (kind == CONTACT_SPHERE) & (index < first)
+    if np.any(as_fixed[index[earlier]] < 0):
+        raise ValueError("a recorded contact of the slab refers to a sphere below its bottom")
+    index[earlier] = as_fixed[index[earlier]]
+    kind[earlier] = CONTACT_FIXED
+    index[kind == CONTACT_SPHERE] -= first
+    meta = dict(p.meta)
+    meta["slab_first_body"] = k0
+    meta["guard_frozen_bodies"] = [int(b) - k0 for b in p.meta.get("guard_frozen_bodies", ()) if int(b) >= k0]
+    return Packing(X[first:], R[first:], body[first:] - k0, p.body_template[k0:], p.body_com[k0:], p.body_quat[k0:],
+                   p.box, p.periodic, p.templates, body_scale=p.body_scale[k0:], walls=p.walls,
+                   fixed_centers=fixed_c, fixed_radii=fixed_r, contact_offset=co[k0:] - c0, contact_sphere=sph,
+                   contact_kind=kind, contact_index=index, engine=p.engine, meta=meta)
 
 
 def check_packing(packing, *, overlap_bound: float = 2e-8, contact_tol: float | None = None,

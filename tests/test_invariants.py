@@ -394,3 +394,34 @@ def test_checker_on_a_one_to_fifty_bed_matches_the_single_cutoff_search(monkeypa
     monkeypatch.setattr(verify, "_size_classes", lambda r: np.zeros(len(r), dtype=np.int64))
     one = check_packing(p)
     assert rep.summary() == one.summary()
+
+
+@pytest.mark.parametrize("shape,n,k", [("sphere", 3000, 400), ("rod:3", 400, 60)])
+def test_top_slab_checks_like_the_whole_bed_and_catches_a_moved_body(shape, n, k):
+    """``top_slab`` (how the 10^7-sphere bed is checked): the last bodies with the earlier ones
+    that can touch them as fixed spheres. The recorded contacts are re-indexed (a wrong index
+    would be a recorded contact that does not touch), the supports found are those of the whole
+    bed, and a body moved off its supports or into its neighbour is caught."""
+    from sdbd.verify import top_slab
+    p = sdbd.deposit(Scene.periodic_box(parse_shape(shape), n, (6, 6), seed=7))
+    whole = check_packing(p)
+    slab = top_slab(p, k)
+    assert slab.n_bodies == k and slab.meta["slab_first_body"] == n - k
+    assert np.array_equal(slab.support_count(), p.support_count()[n - k:])
+    rep = check_packing(slab)
+    assert whole.ok and rep.ok, rep.summary()
+    assert rep.n_bad_recorded == 0 and rep.n_contacts == int(p.support_count()[n - k:].sum())
+    off = slab.body_offsets
+    for dz, what in ((1e-3, "n_unstable"), (-1e-3, "n_overlaps")):
+        c = np.array(slab.sphere_centers)
+        c[off[k - 1]:off[k], 2] += dz  # the last body, lifted or pushed down
+        com = np.array(slab.body_com)
+        com[k - 1, 2] += dz
+        moved = Packing(c, slab.sphere_radii, slab.sphere_body, slab.body_template, com, slab.body_quat,
+                        slab.box, slab.periodic, slab.templates, body_scale=slab.body_scale, walls=slab.walls,
+                        fixed_centers=slab.fixed_centers, fixed_radii=slab.fixed_radii,
+                        contact_offset=slab.contact_offset, contact_sphere=slab.contact_sphere,
+                        contact_kind=slab.contact_kind, contact_index=slab.contact_index, meta=slab.meta)
+        assert getattr(check_packing(moved), what) >= 1, what
+    with pytest.raises(ValueError, match="n_bodies"):
+        top_slab(p, 0)
