@@ -141,22 +141,29 @@ def gather(gi, gf, head, nxt, xlo, xhi, ylo, yhi, zlo, zhi, out_idx, out_sx, out
     return n
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
-def column_top(gi, gf, col_top, xlo, xhi, ylo, yhi):
-    """Highest sphere top among the columns overlapping ``[xlo, xhi] × [ylo, yhi]``."""
-    nx, ny = gi[0], gi[1]
-    i0, i1 = _axis_range(xlo, xhi, gf[0], gf[3], nx, gi[3])
-    j0, j1 = _axis_range(ylo, yhi, gf[1], gf[4], ny, gi[4])
+@njit(cache=True, nogil=True, inline="always", error_model="numpy")
+def columns_max(col_top, i0, i1, j0, j1, nx, ny, perx, pery, lx, ly):
+    """Highest ``col_top`` over the (unwrapped) column ranges ``[i0, i1] × [j0, j1]``; scalars
+    in, so the single-sphere kernel inlines it without passing arrays around."""
     if i1 - i0 >= nx:
         i0, i1 = 0, nx - 1
     if j1 - j0 >= ny:
         j0, j1 = 0, ny - 1
     top = -np.inf
     for jj in range(j0, j1 + 1):
-        jw, _ = wrap_index(jj, ny, gi[4] != 0, gf[7])
+        jw, _ = wrap_index(jj, ny, pery, ly)
         for ii in range(i0, i1 + 1):
-            iw, _ = wrap_index(ii, nx, gi[3] != 0, gf[6])
+            iw, _ = wrap_index(ii, nx, perx, lx)
             t = col_top[jw * nx + iw]
             if t > top:
                 top = t
     return top
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def column_top(gi, gf, col_top, xlo, xhi, ylo, yhi):
+    """Highest sphere top among the columns overlapping ``[xlo, xhi] × [ylo, yhi]``."""
+    nx, ny = gi[0], gi[1]
+    i0, i1 = _axis_range(xlo, xhi, gf[0], gf[3], nx, gi[3])
+    j0, j1 = _axis_range(ylo, yhi, gf[1], gf[4], ny, gi[4])
+    return columns_max(col_top, i0, i1, j0, j1, nx, ny, gi[3] != 0, gi[4] != 0, gf[6], gf[7])

@@ -33,7 +33,7 @@ from numba import njit, uint64
 from .geometry import (INF, TWO_PI, arc_window_box, bottom_angle, cross, height_crossing_angle, pivot_release_angle,
                        plane_contact_angle, plane_contact_distance, rotate_point, sphere_contact_angle,
                        sphere_contact_distance)
-from .grid import _axis_range, wrap_index
+from .grid import _axis_range, columns_max, wrap_index
 from .motion import (C_BOTTOMS, C_CANDIDATES, C_CONTACT_EVENTS, C_EVENTS, C_FLOOR_ONLY, C_FROZEN_GUARD, C_GUARD,
                      C_HANG_ONE, C_HANG_TWO, C_MAX_EVENTS, C_OVERLAP, C_RANDOM_AXIS, C_REDROPS, C_RELEASES,
                      C_SECOND_ORDER, C_STICKY, C_TRIAL_STEP, C_WINDOWS)
@@ -200,14 +200,7 @@ def _top_layer(col_top, i0, i1, j0, j1, nx, ny, perx, pery, lx, ly, z0, hz, kz1)
     ``[i0, i1] × [j0, j1]``: every sphere centre of a column lies below its ``col_top`` (the
     highest ``z + r``), so the layers above hold nothing and the scan skips them (the spheres met,
     and their order, are unchanged)."""
-    top = -np.inf
-    for jj in range(j0, j1 + 1):
-        jw, _ = wrap_index(jj, ny, pery, ly)
-        for ii in range(i0, i1 + 1):
-            iw, _ = wrap_index(ii, nx, perx, lx)
-            t = col_top[jw * nx + iw]
-            if t > top:
-                top = t
+    top = columns_max(col_top, i0, i1, j0, j1, nx, ny, perx, pery, lx, ly)
     if top == -np.inf:
         return -1
     kt = int(math.floor((top - z0) / hz))
@@ -301,18 +294,7 @@ def run_spheres(k0, k1, seed, iparams, fparams, tpl_rad, tpl_cum, tpl_size_kind,
                     reach = a + rmax
                     i0, i1 = _axis_range(px - reach, px + reach, x0, hx, nx, perx)
                     j0, j1 = _axis_range(py - reach, py + reach, y0, hy, ny, pery)
-                    if i1 - i0 >= nx:
-                        i0, i1 = 0, nx - 1
-                    if j1 - j0 >= ny:
-                        j0, j1 = 0, ny - 1
-                    top = -np.inf
-                    for jj in range(j0, j1 + 1):
-                        jw, _ = wrap_index(jj, ny, pery, ly)
-                        for ii in range(i0, i1 + 1):
-                            iw, _ = wrap_index(ii, nx, perx, lx)
-                            tt = col_top[jw * nx + iw]
-                            if tt > top:
-                                top = tt
+                    top = columns_max(col_top, i0, i1, j0, j1, nx, ny, perx, pery, lx, ly)
                     cz = -INF
                     need = top + a + margin - 0.0
                     if need > cz:
