@@ -70,38 +70,55 @@ class _State:
         fc, fr = scene.fixed_centers, scene.fixed_radii
         body_rmax = max(float(c.template.radii.max()) * c.size.max_scale for c in comps)
         rmax = max(body_rmax, float(fr.max()) if len(fr) else 0.0)
-        h = 2.0 * rmax
+        body_rmin = min(float(c.template.radii.min()) * c.size.min_scale for c in comps)
+        rmin = min(body_rmin, float(fr.min()) if len(fr) else np.inf)
         self.walls = np.ascontiguousarray(scene.wall_array(), dtype=float)
-
-        def axis(length, periodic, coords):
-            if periodic:
-                n = max(1, int(math.floor(length / h)))
-                return 0.0, length / n, n
-            lo = min(0.0, float(coords.min()) if len(coords) else 0.0) - h
-            hi = max(length, float(coords.max()) if len(coords) else length) + h
-            n = max(1, int(math.ceil((hi - lo) / h)))
-            return lo, (hi - lo) / n, n
-
-        x0, hx, nx = axis(lx, per[0], fc[:, 0])
-        y0, hy, ny = axis(ly, per[1], fc[:, 1])
-        z0 = min(0.0, float(fc[:, 2].min()) if len(fc) else 0.0) - 2 * h
+        n_fixed = len(fr)
+        mean_m = float(np.dot(scene.fractions, counts))
+        cap = n_fixed + int(scene.count * mean_m * 1.02) + 4 * self.mcap + 16
         # a first guess of the bed height; the grid grows upward when needed (spheres: the
         # packing fraction is ~0.58, so 0.5 is a safe guess that keeps the grid small)
         volume = scene.count * scene.mean_body_volume()
         phi_guess = 0.5 if self.fast else 0.3
-        height = volume / (phi_guess * lx * ly) + 4 * h + (float(fc[:, 2].max()) - z0 if len(fc) else 0.0)
-        nz = max(4, int(math.ceil((height - z0) / h)))
-        self.gi = np.array([nx, ny, nz, int(per[0]), int(per[1])], dtype=np.int64)
-        self.gf = np.array([x0, y0, z0, hx, hy, h, lx, ly, 0.0], dtype=float)
-        self.head = np.full(nx * ny * nz, -1, dtype=np.int32)
-        self.col_top = np.full(nx * ny, -np.inf)
-        n_fixed = len(fr)
-        mean_m = float(np.dot(scene.fractions, counts))
-        cap = n_fixed + int(scene.count * mean_m * 1.02) + 4 * self.mcap + 16
+
+        def level(r_hi, h):
+            def axis(length, periodic, coords):
+                if periodic:
+                    n = max(1, int(math.floor(length / h)))
+                    return 0.0, length / n, n
+                lo = min(0.0, float(coords.min()) if len(coords) else 0.0) - h
+                hi = max(length, float(coords.max()) if len(coords) else length) + h
+                n = max(1, int(math.ceil((hi - lo) / h)))
+                return lo, (hi - lo) / n, n
+
+            x0, hx, nx = axis(lx, per[0], fc[:, 0])
+            y0, hy, ny = axis(ly, per[1], fc[:, 1])
+            z0 = min(0.0, float(fc[:, 2].min()) if len(fc) else 0.0) - 2 * h
+            height = volume / (phi_guess * lx * ly) + 4 * h + (float(fc[:, 2].max()) - z0 if len(fc) else 0.0)
+            nz = max(4, int(math.ceil((height - z0) / h)))
+            return [nx, ny, nz, int(per[0]), int(per[1]), 0, 0], [x0, y0, z0, hx, hy, h, lx, ly, 0.0, r_hi]
+
+        # one grid level, cells twice the largest radius; with radii beyond a factor 4 apart a
+        # second, finer level for the radii up to twice the smallest (see _kernels/grid.py),
+        # unless its cells would outnumber the spheres many times over in a big bed (its cells
+        # cover the whole bed, the volume of the large bodies included)
+        levels = [level(np.inf, 2.0 * rmax)]
+        if rmax > 4.0 * rmin:
+            fine = level(2.0 * rmin, 4.0 * rmin)
+            if fine[0][0] * fine[0][1] * fine[0][2] <= max(64 * cap, 1 << 22):
+                levels = [fine] + levels
+        gi = np.array([g for g, _ in levels], dtype=np.int64)
+        gi[:, 5] = np.concatenate([[0], np.cumsum(gi[:-1, 0] * gi[:-1, 1] * gi[:-1, 2])])
+        gi[:, 6] = np.concatenate([[0], np.cumsum(gi[:-1, 0] * gi[:-1, 1])])
+        self.gi = gi
+        self.gf = np.array([f for _, f in levels], dtype=float)
+        self.head = np.full(int(np.sum(gi[:, 0] * gi[:, 1] * gi[:, 2])), -1, dtype=np.int32)
+        self.col_top = np.full(int(np.sum(gi[:, 0] * gi[:, 1])), -np.inf)
         self.fpos = np.zeros((cap, 3))
         self.frad = np.zeros(cap)
         self.nxt = np.full(cap, -1, dtype=np.int32)
-        self.nfix = np.array([n_fixed], dtype=np.int64)
+        # [fixed spheres stored, grid level to grow when the kernel returns GRID_FULL]
+        self.nfix = np.array([n_fixed, -1], dtype=np.int64)
         n = scene.count
         if self.fast:
             # a sphere is its own body: centre of mass = sphere centre, orientation = identity,
@@ -142,8 +159,11 @@ class _State:
             self.fpos[:n_fixed] = p
             self.frad[:n_fixed] = fr
             for j in range(n_fixed):
-                while not grid.insert(self.gi, self.gf, self.head, self.nxt, self.col_top, self.fpos, self.frad, j):
-                    self.grow_grid()
+                while True:
+                    lev = grid.insert(self.gi, self.gf, self.head, self.nxt, self.col_top, self.fpos, self.frad, j)
+                    if lev < 0:
+                        break
+                    self.grow_grid(lev)
         self.region = np.zeros(8)
         self.region[:4] = [0.0, lx, 0.0, ly]
         if scene.cylinder is not None:
@@ -154,11 +174,14 @@ class _State:
                                  0 if (scene.sticky_floor and scene.floor) else -1, 100], dtype=np.int64)
         self.fparams = np.array([tol.touch, tol.rate, tol.steep, tol.trial_angle, OVERLAP_BOUND, START_MARGIN])
 
-    def grow_grid(self):
-        nx, ny, nz = self.gi[:3]
-        extra = max(int(nz) // 4, 4) if self.fast else max(int(nz), 4)
-        self.head = np.concatenate([self.head, np.full(nx * ny * extra, -1, dtype=np.int32)])
-        self.gi[2] = nz + extra
+    def grow_grid(self, lev: int):
+        """Add layers on top of grid level ``lev`` (its block of ``head`` grows at its end)."""
+        nx, ny, nz, off = (int(v) for v in self.gi[lev, [0, 1, 2, 5]])
+        extra = max(nz // 4, 4) if self.fast else max(nz, 4)
+        end = off + nx * ny * nz
+        self.head = np.concatenate([self.head[:end], np.full(nx * ny * extra, -1, dtype=np.int32), self.head[end:]])
+        self.gi[lev, 2] = nz + extra
+        self.gi[lev + 1:, 5] += nx * ny * extra
 
     def grow_spheres(self):
         cap = len(self.frad)
@@ -222,7 +245,7 @@ def _run_kernel(scene: Scene, state: _State, progress: Callable[[int, int], None
         if status == loop.ST_SPHERES_FULL:
             state.grow_spheres()
         elif status == loop.ST_GRID_FULL:
-            state.grow_grid()
+            state.grow_grid(int(state.nfix[1]))
         elif status == loop.ST_CAND_FULL:
             state.grow_candidates()
         elif status == loop.ST_CONTACTS_FULL:

@@ -23,9 +23,13 @@ def _tiny_buffers(monkeypatch):
 
     def init(self, scene, fast=None):
         original(self, scene, fast)
-        nx, ny = int(self.gi[0]), int(self.gi[1])
-        self.gi[2] = 4
-        self.head = self.head[: nx * ny * 4].copy()
+        blocks, off = [], 0
+        for lev in range(len(self.gi)):  # every grid level 4 layers high
+            nx, ny, start = int(self.gi[lev, 0]), int(self.gi[lev, 1]), int(self.gi[lev, 5])
+            blocks.append(self.head[start:start + nx * ny * 4])
+            self.gi[lev, 2], self.gi[lev, 5] = 4, off
+            off += nx * ny * 4
+        self.head = np.concatenate(blocks)
         self.contact_other = self.contact_other[:64].copy()
         if len(self.contact_sph):
             self.contact_sph = self.contact_sph[:64].copy()
@@ -48,12 +52,16 @@ def _same(a, b):
 
 
 @pytest.mark.parametrize("fast", [True, False])
-@pytest.mark.parametrize("shape", ["sphere", "rod:2"])
+@pytest.mark.parametrize("shape", ["sphere", "rod:2", "sphere 1:50"])
 def test_growing_buffers_change_nothing(monkeypatch, fast, shape):
-    if shape != "sphere" and fast:
+    if shape == "rod:2" and fast:
         pytest.skip("the fast path is for single spheres")
-    tpl = sdbd.parse_shape(shape)
-    scene = sdbd.Scene.periodic_box(tpl, count=600, base=(4, 4), seed=3)
+    if shape == "sphere 1:50":  # two grid levels: growing the first moves the second's block
+        mix = [(sdbd.parse_shape("sphere", diameter=0.1), 0.995), (sdbd.parse_shape("sphere", diameter=5.0), 0.005)]
+        scene = sdbd.Scene.periodic_box(mix, count=1500, base=(6, 6), seed=3)
+        assert deposit_module._State(scene).gi.shape[0] == 2
+    else:
+        scene = sdbd.Scene.periodic_box(sdbd.parse_shape(shape), count=600, base=(4, 4), seed=3)
     ref = sdbd.deposit(scene, fast_path=fast)
     _tiny_buffers(monkeypatch)
     grown = sdbd.deposit(scene, fast_path=fast)

@@ -8,6 +8,7 @@ packings, and agree with the engine's selection rule on random bodies.
 """
 from __future__ import annotations
 
+import importlib
 import json
 import math
 
@@ -425,3 +426,26 @@ def test_top_slab_checks_like_the_whole_bed_and_catches_a_moved_body(shape, n, k
         assert getattr(check_packing(moved), what) >= 1, what
     with pytest.raises(ValueError, match="n_bodies"):
         top_slab(p, 0)
+
+
+def test_wide_size_ratios_use_a_fine_grid_level_and_give_the_same_bed_in_both_kernels():
+    """Radii 1:50: the small spheres get a grid level of their own size (a body then examines a
+    few hundred candidates, not a share of every small sphere), both kernels still agree bit
+    for bit and the bed passes the checker. A multisphere body with radii 1:6 takes the
+    general kernel's two-level path."""
+    deposit_module = importlib.import_module("sdbd.deposit")
+    sc = Scene.periodic_box([(parse_shape("sphere", diameter=0.1), 0.998), (parse_shape("sphere", diameter=5.0), 0.002)],
+                            3000, (6.0, 6.0), seed=5)
+    st = deposit_module._State(sc)
+    assert st.gi.shape[0] == 2 and st.gf[0, 9] == pytest.approx(0.1) and st.gf[0, 5] == pytest.approx(0.2)
+    fast, general = sdbd.deposit(sc), sdbd.deposit(sc, fast_path=False)
+    for key in ("sphere_centers", "sphere_radii", "contact_offset", "contact_kind", "contact_index"):
+        assert np.array_equal(getattr(fast, key), getattr(general, key)), key
+    assert fast.meta["counters"] == general.meta["counters"]
+    assert fast.meta["counters"]["candidates_examined"] / fast.n_bodies < 1000
+    assert_ok(fast, check_packing(fast))
+    bumpy = Template([[0, 0, 0], [0, 0, 0.55]], [0.6, 0.1], name="bumpy")
+    sc2 = Scene.periodic_box(bumpy, 300, (5.0, 5.0), seed=2)
+    assert deposit_module._State(sc2).gi.shape[0] == 2
+    p, rep = deposit_and_check(sc2)
+    assert_ok(p, rep)

@@ -33,26 +33,35 @@ EX = 40
 class Bed:
     """Fixed spheres in a (periodic or not) box, inserted into a kernel grid."""
 
-    def __init__(self, pos, rad, L=(6.0, 6.0), periodic=(True, True), walls=None):
+    def __init__(self, pos, rad, L=(6.0, 6.0), periodic=(True, True), walls=None, split=None):
+        """``split``: a radius; the spheres up to it go on a finer first grid level."""
         self.pos = np.array(pos, float)
         self.rad = np.array(rad, float)
         self.L = L
         self.per = periodic
         n = len(self.rad)
-        h = 2.0 * max(float(self.rad.max()), 0.7)
-        nx = max(1, int(L[0] // h)) if periodic[0] else int(math.ceil((L[0] + 4 * h) / h))
-        ny = max(1, int(L[1] // h)) if periodic[1] else int(math.ceil((L[1] + 4 * h) / h))
-        x0 = 0.0 if periodic[0] else -2 * h
-        y0 = 0.0 if periodic[1] else -2 * h
-        hx = L[0] / nx if periodic[0] else h
-        hy = L[1] / ny if periodic[1] else h
-        z0 = -2 * h
-        nz = int(math.ceil((12.0 - z0) / h))
-        self.gi = np.array([nx, ny, nz, int(periodic[0]), int(periodic[1])], np.int64)
-        self.gf = np.array([x0, y0, z0, hx, hy, h, L[0], L[1], 0.0])
-        self.head = np.full(nx * ny * nz, -1, np.int32)
+        gi, gf = [], []
+        r_his = [math.inf] if split is None else [split, math.inf]
+        for r_hi in r_his:
+            r = self.rad[self.rad <= r_hi] if math.isfinite(r_hi) else self.rad
+            h = 2.0 * max(float(r.max()) if len(r) else 0.0, 0.7 if not math.isfinite(r_hi) else r_hi)
+            nx = max(1, int(L[0] // h)) if periodic[0] else int(math.ceil((L[0] + 4 * h) / h))
+            ny = max(1, int(L[1] // h)) if periodic[1] else int(math.ceil((L[1] + 4 * h) / h))
+            x0 = 0.0 if periodic[0] else -2 * h
+            y0 = 0.0 if periodic[1] else -2 * h
+            hx = L[0] / nx if periodic[0] else h
+            hy = L[1] / ny if periodic[1] else h
+            z0 = -2 * h
+            nz = int(math.ceil((12.0 - z0) / h))
+            head_off = sum(g[0] * g[1] * g[2] for g in gi)
+            col_off = sum(g[0] * g[1] for g in gi)
+            gi.append([nx, ny, nz, int(periodic[0]), int(periodic[1]), head_off, col_off])
+            gf.append([x0, y0, z0, hx, hy, h, L[0], L[1], 0.0, r_hi])
+        self.gi = np.array(gi, np.int64)
+        self.gf = np.array(gf)
+        self.head = np.full(int(sum(g[0] * g[1] * g[2] for g in gi)), -1, np.int32)
         self.nxt = np.full(n + 8, -1, np.int32)
-        self.col = np.full(nx * ny, -np.inf)
+        self.col = np.full(int(sum(g[0] * g[1] for g in gi)), -np.inf)
         self.fpos = np.zeros((n + 8, 3))
         self.frad = np.zeros(n + 8)
         p = self.pos.copy()
@@ -62,7 +71,7 @@ class Bed:
         self.fpos[:n] = p
         self.frad[:n] = self.rad
         for j in range(n):
-            assert GR.insert(self.gi, self.gf, self.head, self.nxt, self.col, self.fpos, self.frad, j)
+            assert GR.insert(self.gi, self.gf, self.head, self.nxt, self.col, self.fpos, self.frad, j) < 0
         self.walls = np.zeros((0, 4)) if walls is None else np.array(walls, float).reshape(-1, 4)
         self.n = n
 
@@ -89,6 +98,9 @@ def beds(draw):
     walls = [[0.0, 0.0, 1.0, 0.0]] if draw(st.booleans()) else []
     if draw(st.booleans()):
         walls.append([1.0, 0.0, 0.0, -1.0])
+    if draw(st.booleans()):  # two grid levels: a few large spheres among the others
+        rad[rng.random(n) < 0.2] = 1.4
+        return Bed(pos, rad, periodic=per, walls=walls, split=0.6)
     return Bed(pos, rad, periodic=per, walls=walls)
 
 
@@ -322,8 +334,10 @@ def test_grid_gather_is_complete(bed, box):
     of that image; nothing is returned twice."""
     x, y, z, w = box
     out_i, out_sx, out_sy = np.zeros(4096, np.int64), np.zeros(4096), np.zeros(4096)
-    n = GR.gather(bed.gi, bed.gf, bed.head, bed.nxt, x, x + w, y, y + w, z, z + w, out_i, out_sx, out_sy, 0)
-    assert n >= 0
+    n = 0
+    for lev in range(len(bed.gi)):
+        n = GR.gather(bed.gi, bed.gf, lev, bed.head, bed.nxt, x, x + w, y, y + w, z, z + w, out_i, out_sx, out_sy, n)
+        assert n >= 0
     got = {(int(out_i[k]), float(out_sx[k]), float(out_sy[k])) for k in range(n)}
     assert len(got) == n
     for j, sx, sy, q in bed.images():
@@ -334,25 +348,32 @@ def test_grid_gather_is_complete(bed, box):
         # images come from cells overlapping the box: within one cell of it in z (x and y
         # are clamped to the grid on open axes, a harmless superset)
         q = bed.fpos[j] + [sx, sy, 0.0]
-        assert z - bed.gf[5] - 1e-9 <= q[2] <= z + w + bed.gf[5] + 1e-9
+        hz = bed.gf[GR.level_of(bed.gf, bed.frad[j]), 5]
+        assert z - hz - 1e-9 <= q[2] <= z + w + hz + 1e-9
 
 
-def test_column_top_is_the_highest_sphere_top():
+@pytest.mark.parametrize("split", [None, 0.5])
+def test_column_top_is_the_highest_sphere_top(split):
+    """Per grid level: the highest top of that level's spheres in the columns met."""
     rng = np.random.default_rng(2)
-    bed = Bed(rng.uniform([0, 0, 0], [6, 6, 3], (30, 3)), rng.uniform(0.3, 0.6, 30))
-    for _ in range(50):
-        x, y = rng.uniform(-1, 7, 2)
-        w = rng.uniform(0.1, 3)
-        top = GR.column_top(bed.gi, bed.gf, bed.col, x, x + w, y, y + w)
-        # brute force over images whose centre is in the columns overlapping the square
-        hx, hy = bed.gf[3], bed.gf[4]
-        best = -math.inf
-        for j, sx, sy, q in bed.images():
-            if x - hx <= q[0] <= x + w + hx and y - hy <= q[1] <= y + w + hy:
-                best = max(best, q[2] + bed.frad[j])
-        exact = max((q[2] + bed.frad[j] for j, sx, sy, q in bed.images()
-                     if x <= q[0] <= x + w and y <= q[1] <= y + w), default=-math.inf)
-        assert exact <= top <= best + 1e-12
+    bed = Bed(rng.uniform([0, 0, 0], [6, 6, 3], (30, 3)), rng.uniform(0.3, 0.6, 30) * rng.choice([1, 3], 30),
+              split=split)
+    level = np.array([GR.level_of(bed.gf, r) for r in bed.frad[:bed.n]])
+    for lev in range(len(bed.gi)):
+        for _ in range(50):
+            x, y = rng.uniform(-1, 7, 2)
+            w = rng.uniform(0.1, 3)
+            top = GR.column_top(bed.gi, bed.gf, lev, bed.col, x, x + w, y, y + w)
+            # brute force over images whose centre is in the columns overlapping the square
+            hx, hy = bed.gf[lev, 3], bed.gf[lev, 4]
+            best = -math.inf
+            mine = [(j, q) for j, sx, sy, q in bed.images() if level[j] == lev]
+            for j, q in mine:
+                if x - hx <= q[0] <= x + w + hx and y - hy <= q[1] <= y + w + hy:
+                    best = max(best, q[2] + bed.frad[j])
+            exact = max((q[2] + bed.frad[j] for j, q in mine if x <= q[0] <= x + w and y <= q[1] <= y + w),
+                        default=-math.inf)
+            assert exact <= top <= best + 1e-12
 
 
 # -------------------------------------------------------------------------------- rng

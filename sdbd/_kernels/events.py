@@ -15,7 +15,7 @@ from numba import njit
 from .geometry import (INF, TWO_PI, arc_window_box, bottom_angle, decompose, direction_release_angle, height_crossing_angle,
                        pivot_release_angle, plane_contact_angle, plane_contact_distance, sphere_contact_angle,
                        sphere_contact_distance, wall_release_angle_about)
-from .grid import gather
+from .grid import depth_below, gather, search_cell
 from .motion import C_CANDIDATES, C_WINDOWS, pivot_position
 
 EV_CONTACT = 1
@@ -156,8 +156,7 @@ def rotation_contacts(mv, lim, P, A, m, kept1, kept2, ck_sphere, ck_other, ck_sx
         r = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2)
         if r > rax:
             rax = r
-    cell = min(gf[3], gf[4], gf[5])
-    rmax = gf[8]
+    cell = search_cell(gf)
     t0 = 0.0
     while t0 < search:
         t1 = search if rax * (search - t0) <= cell else t0 + cell / rax
@@ -167,11 +166,14 @@ def rotation_contacts(mv, lim, P, A, m, kept1, kept2, ck_sphere, ck_other, ck_sx
         for i in range(m):
             par, q0, q1, q2, w0, w1, w2 = decompose(P[i, 0], P[i, 1], P[i, 2], ox, oy, oz, ux, uy, uz)
             rr = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2)
-            mx, my, mz, xlo, xhi, ylo, yhi, zlo, zhi = arc_window_box(ox, oy, oz, ux, uy, uz, par, q0, q1, q2, w0, w1,
-                                                                      w2, rr, cm, sm, half, A[i] + rmax)
-            n = gather(gi, gf, head, nxt, xlo, xhi, ylo, yhi, zlo, zhi, cand_idx, cand_sx, cand_sy, 0)
-            if n < 0:
-                return 3, 0.0, 0
+            # every grid level with its own reach, the levels in order
+            n = 0
+            for lev in range(gi.shape[0]):
+                mx, my, mz, xlo, xhi, ylo, yhi, zlo, zhi = arc_window_box(ox, oy, oz, ux, uy, uz, par, q0, q1, q2, w0,
+                                                                          w1, w2, rr, cm, sm, half, A[i] + gf[lev, 8])
+                n = gather(gi, gf, lev, head, nxt, xlo, xhi, ylo, yhi, zlo, zhi, cand_idx, cand_sx, cand_sy, n)
+                if n < 0:
+                    return 3, 0.0, 0
             counters[C_CANDIDATES] += n
             arc = rr * half + A[i]
             for q in range(n):
@@ -223,11 +225,10 @@ def translation_contacts(mv, lim, P, A, m, ck_sphere, ck_other, ck_sx, ck_sy, nk
         for i in range(m):
             if P[i, 2] - A[i] < zmin:
                 zmin = P[i, 2] - A[i]
-        search = min(search, max(0.0, (zmin - gf[2] + 2.0 * gf[8] + gf[5]) / -vz))
+        search = min(search, max(0.0, depth_below(gf, zmin) / -vz))
     if not math.isfinite(search):
         return 0, INF, 0
-    cell = min(gf[3], gf[4], gf[5])
-    rmax = gf[8]
+    cell = search_cell(gf)
     t0 = 0.0
     while t0 < search:
         t1 = min(search, t0 + cell)
@@ -235,11 +236,13 @@ def translation_contacts(mv, lim, P, A, m, ck_sphere, ck_other, ck_sx, ck_sy, nk
         for i in range(m):
             xa, ya, za = P[i, 0] + t0 * vx, P[i, 1] + t0 * vy, P[i, 2] + t0 * vz
             xb, yb, zb = P[i, 0] + t1 * vx, P[i, 1] + t1 * vy, P[i, 2] + t1 * vz
-            reach = A[i] + rmax
-            n = gather(gi, gf, head, nxt, min(xa, xb) - reach, max(xa, xb) + reach, min(ya, yb) - reach,
-                       max(ya, yb) + reach, min(za, zb) - reach, max(za, zb) + reach, cand_idx, cand_sx, cand_sy, 0)
-            if n < 0:
-                return 3, 0.0, 0
+            n = 0
+            for lev in range(gi.shape[0]):
+                reach = A[i] + gf[lev, 8]
+                n = gather(gi, gf, lev, head, nxt, min(xa, xb) - reach, max(xa, xb) + reach, min(ya, yb) - reach,
+                           max(ya, yb) + reach, min(za, zb) - reach, max(za, zb) + reach, cand_idx, cand_sx, cand_sy, n)
+                if n < 0:
+                    return 3, 0.0, 0
             counters[C_CANDIDATES] += n
             for q in range(n):
                 j = cand_idx[q]

@@ -1,17 +1,26 @@
-"""Uniform cell grid over the fixed spheres, with per-column tops.
+"""Cell grids over the fixed spheres, one per size class (level), with per-column tops.
 
-Layout (flat arrays only):
+A single cell size, twice the largest radius, makes a bed of very different sizes slow: at
+1:50 one cell holds thousands of small spheres. Spheres are therefore stored on ``L`` levels;
+level ``l`` holds the radii up to ``r_hi[l]`` (above the previous level's) in cells of twice
+that size, and a query searches every level with its own reach ``a + rmax[l]``. A scene with
+radii within a factor 4 of each other has one level.
 
-* ``gi = [nx, ny, nz, periodic_x, periodic_y]`` (int64)
-* ``gf = [x0, y0, z0, hx, hy, hz, Lx, Ly, rmax]`` (float64): origin, cell sizes, periodic
-  lengths and the largest fixed radius so far
-* ``head`` (nx*ny*nz,) int32: first sphere of each cell (−1 empty); ``nxt`` (cap,) int32: next
-  sphere of the same cell. Cell ``(ix, iy, iz)`` is ``(iz*ny + iy)*nx + ix`` so that growing the
-  grid upward only appends cells.
-* ``col_top`` (nx*ny,) float64: highest ``z + r`` of the spheres whose centre is in the column.
+Layout (flat arrays only; one row per level):
+
+* ``gi`` (L, 7) int64: ``[nx, ny, nz, periodic_x, periodic_y, head_offset, column_offset]``
+* ``gf`` (L, 10) float64: ``[x0, y0, z0, hx, hy, hz, Lx, Ly, rmax, r_hi]``: origin, cell sizes,
+  periodic lengths, the largest radius stored so far and the largest radius the level takes
+  (``inf`` for the last)
+* ``head`` int32: first sphere of each cell (−1 empty), level ``l``'s cell ``(ix, iy, iz)`` at
+  ``head_offset + (iz*ny + iy)*nx + ix`` (growing a level upward appends to its block);
+  ``nxt`` (cap,) int32: next sphere of the same cell
+* ``col_top`` float64: highest ``z + r`` of the spheres whose centre is in the column, level
+  ``l``'s column ``(ix, iy)`` at ``column_offset + iy*nx + ix``
 
 Fixed sphere positions are stored wrapped into the periodic cell; a query returns each
-periodic image it meets once, with the shift that produces it.
+periodic image it meets once, with the shift that produces it. Periodicity and the periodic
+lengths are the same on every level.
 """
 from __future__ import annotations
 
@@ -27,10 +36,19 @@ CAND_FULL = 3
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def cell_x(gi, gf, x):
-    ix = int(math.floor((x - gf[0]) / gf[3]))
-    nx = gi[0]
-    if gi[3]:
+def level_of(gf, r):
+    """The level that stores a sphere of radius ``r``."""
+    lev = 0
+    while lev < gf.shape[0] - 1 and r > gf[lev, 9]:
+        lev += 1
+    return lev
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def cell_x(gi, gf, lev, x):
+    ix = int(math.floor((x - gf[lev, 0]) / gf[lev, 3]))
+    nx = gi[lev, 0]
+    if gi[lev, 3]:
         ix = ix % nx
     elif ix < 0:
         ix = 0
@@ -40,10 +58,10 @@ def cell_x(gi, gf, x):
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def cell_y(gi, gf, y):
-    iy = int(math.floor((y - gf[1]) / gf[4]))
-    ny = gi[1]
-    if gi[4]:
+def cell_y(gi, gf, lev, y):
+    iy = int(math.floor((y - gf[lev, 1]) / gf[lev, 4]))
+    ny = gi[lev, 1]
+    if gi[lev, 4]:
         iy = iy % ny
     elif iy < 0:
         iy = 0
@@ -53,30 +71,63 @@ def cell_y(gi, gf, y):
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def cell_z(gf, z):
-    iz = int(math.floor((z - gf[2]) / gf[5]))
+def cell_z(gf, lev, z):
+    iz = int(math.floor((z - gf[lev, 2]) / gf[lev, 5]))
     return iz if iz > 0 else 0
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
+def fits(gi, gf, z, r):
+    """``-1`` if a sphere of radius ``r`` with centre height ``z`` fits in its level's grid,
+    else that level (which must grow upward first)."""
+    lev = level_of(gf, r)
+    return -1 if cell_z(gf, lev, z) < gi[lev, 2] else lev
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
 def insert(gi, gf, head, nxt, col_top, pos, rad, j):
-    """Insert fixed sphere ``j`` (already stored in ``pos``/``rad``). Returns False if the grid
-    must grow upward first (nothing is changed then)."""
-    ix = cell_x(gi, gf, pos[j, 0])
-    iy = cell_y(gi, gf, pos[j, 1])
-    iz = cell_z(gf, pos[j, 2])
-    if iz >= gi[2]:
-        return False
-    col = iy * gi[0] + ix
-    cell = iz * gi[0] * gi[1] + col
+    """Insert fixed sphere ``j`` (already stored in ``pos``/``rad``) into its level. Returns
+    ``-1``, or the level that must grow upward first (nothing is changed then)."""
+    lev = level_of(gf, rad[j])
+    ix = cell_x(gi, gf, lev, pos[j, 0])
+    iy = cell_y(gi, gf, lev, pos[j, 1])
+    iz = cell_z(gf, lev, pos[j, 2])
+    if iz >= gi[lev, 2]:
+        return lev
+    col = iy * gi[lev, 0] + ix
+    cell = gi[lev, 5] + iz * gi[lev, 0] * gi[lev, 1] + col
     nxt[j] = head[cell]
     head[cell] = j
     top = pos[j, 2] + rad[j]
-    if top > col_top[col]:
-        col_top[col] = top
-    if rad[j] > gf[8]:
-        gf[8] = rad[j]
-    return True
+    if top > col_top[gi[lev, 6] + col]:
+        col_top[gi[lev, 6] + col] = top
+    if rad[j] > gf[lev, 8]:
+        gf[lev, 8] = rad[j]
+    return -1
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def search_cell(gf):
+    """The smallest cell edge of any level: the length of a search window."""
+    cell = math.inf
+    for lev in range(gf.shape[0]):
+        cell = min(cell, gf[lev, 3], gf[lev, 4], gf[lev, 5])
+    return cell
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def depth_below(gf, z):
+    """How far below ``z`` a downward search must go before no fixed sphere can be met:
+    ``z - z0 + 2 rmax + hz`` with the lowest origin, largest radius and largest cell height of
+    all levels."""
+    z0 = gf[0, 2]
+    rmax = gf[0, 8]
+    hz = gf[0, 5]
+    for lev in range(1, gf.shape[0]):
+        z0 = min(z0, gf[lev, 2])
+        rmax = max(rmax, gf[lev, 8])
+        hz = max(hz, gf[lev, 5])
+    return z - z0 + 2.0 * rmax + hz
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -109,27 +160,28 @@ def wrap_index(ii, n, periodic, length):
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def gather(gi, gf, head, nxt, xlo, xhi, ylo, yhi, zlo, zhi, out_idx, out_sx, out_sy, start):
-    """Append to ``out_*`` (from position ``start``) every fixed sphere whose centre lies in a
-    cell overlapping the box, with the periodic shift of the image met. Returns the new count,
-    or ``-1`` if the buffers are full."""
-    nx, ny, nz = gi[0], gi[1], gi[2]
-    i0, i1 = _axis_range(xlo, xhi, gf[0], gf[3], nx, gi[3])
-    j0, j1 = _axis_range(ylo, yhi, gf[1], gf[4], ny, gi[4])
-    k0 = int(math.floor((zlo - gf[2]) / gf[5]))
-    k1 = int(math.floor((zhi - gf[2]) / gf[5]))
+def gather(gi, gf, lev, head, nxt, xlo, xhi, ylo, yhi, zlo, zhi, out_idx, out_sx, out_sy, start):
+    """Append to ``out_*`` (from position ``start``) every fixed sphere of level ``lev`` whose
+    centre lies in a cell overlapping the box, with the periodic shift of the image met.
+    Returns the new count, or ``-1`` if the buffers are full."""
+    nx, ny, nz = gi[lev, 0], gi[lev, 1], gi[lev, 2]
+    i0, i1 = _axis_range(xlo, xhi, gf[lev, 0], gf[lev, 3], nx, gi[lev, 3])
+    j0, j1 = _axis_range(ylo, yhi, gf[lev, 1], gf[lev, 4], ny, gi[lev, 4])
+    k0 = int(math.floor((zlo - gf[lev, 2]) / gf[lev, 5]))
+    k1 = int(math.floor((zhi - gf[lev, 2]) / gf[lev, 5]))
     if k0 < 0:
         k0 = 0
     if k1 > nz - 1:
         k1 = nz - 1
     n = start
     cap = out_idx.shape[0]
+    off = gi[lev, 5]
     for k in range(k0, k1 + 1):
         for jj in range(j0, j1 + 1):
-            jw, sy = wrap_index(jj, ny, gi[4] != 0, gf[7])
+            jw, sy = wrap_index(jj, ny, gi[lev, 4] != 0, gf[lev, 7])
             for ii in range(i0, i1 + 1):
-                iw, sx = wrap_index(ii, nx, gi[3] != 0, gf[6])
-                s = head[(k * ny + jw) * nx + iw]
+                iw, sx = wrap_index(ii, nx, gi[lev, 3] != 0, gf[lev, 6])
+                s = head[off + (k * ny + jw) * nx + iw]
                 while s >= 0:
                     if n >= cap:
                         return -1
@@ -142,9 +194,10 @@ def gather(gi, gf, head, nxt, xlo, xhi, ylo, yhi, zlo, zhi, out_idx, out_sx, out
 
 
 @njit(cache=True, nogil=True, inline="always", error_model="numpy")
-def columns_max(col_top, i0, i1, j0, j1, nx, ny, perx, pery, lx, ly):
-    """Highest ``col_top`` over the (unwrapped) column ranges ``[i0, i1] × [j0, j1]``; scalars
-    in, so the single-sphere kernel inlines it without passing arrays around."""
+def columns_max(col_top, off, i0, i1, j0, j1, nx, ny, perx, pery, lx, ly):
+    """Highest ``col_top`` over the (unwrapped) column ranges ``[i0, i1] × [j0, j1]`` of the level
+    whose columns start at ``off``; scalars in, so the single-sphere kernel inlines it without
+    passing arrays around."""
     if i1 - i0 >= nx:
         i0, i1 = 0, nx - 1
     if j1 - j0 >= ny:
@@ -154,16 +207,17 @@ def columns_max(col_top, i0, i1, j0, j1, nx, ny, perx, pery, lx, ly):
         jw, _ = wrap_index(jj, ny, pery, ly)
         for ii in range(i0, i1 + 1):
             iw, _ = wrap_index(ii, nx, perx, lx)
-            t = col_top[jw * nx + iw]
+            t = col_top[off + jw * nx + iw]
             if t > top:
                 top = t
     return top
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def column_top(gi, gf, col_top, xlo, xhi, ylo, yhi):
-    """Highest sphere top among the columns overlapping ``[xlo, xhi] × [ylo, yhi]``."""
-    nx, ny = gi[0], gi[1]
-    i0, i1 = _axis_range(xlo, xhi, gf[0], gf[3], nx, gi[3])
-    j0, j1 = _axis_range(ylo, yhi, gf[1], gf[4], ny, gi[4])
-    return columns_max(col_top, i0, i1, j0, j1, nx, ny, gi[3] != 0, gi[4] != 0, gf[6], gf[7])
+def column_top(gi, gf, lev, col_top, xlo, xhi, ylo, yhi):
+    """Highest sphere top of level ``lev`` among the columns overlapping ``[xlo, xhi] × [ylo, yhi]``."""
+    nx, ny = gi[lev, 0], gi[lev, 1]
+    i0, i1 = _axis_range(xlo, xhi, gf[lev, 0], gf[lev, 3], nx, gi[lev, 3])
+    j0, j1 = _axis_range(ylo, yhi, gf[lev, 1], gf[lev, 4], ny, gi[lev, 4])
+    return columns_max(col_top, gi[lev, 6], i0, i1, j0, j1, nx, ny, gi[lev, 3] != 0, gi[lev, 4] != 0, gf[lev, 6],
+                       gf[lev, 7])

@@ -16,7 +16,7 @@ from numba import njit
 from . import rng
 from .events import EV_BOTTOM, EV_CONTACT, EV_RELEASE, rotation_contacts, rotation_limit, translation_contacts
 from .geometry import INF, TWO_PI, quat_mul, quat_rotate
-from .grid import cell_z, column_top, insert
+from .grid import column_top, fits, insert
 from .motion import (C_BOTTOMS, C_CONTACT_EVENTS, C_EVENTS, C_FLOOR_ONLY, C_FROZEN_GUARD, C_GUARD, C_HANG_ONE,
                      C_HANG_TWO, C_MAX_EVENTS, C_OVERLAP, C_REDROPS, C_RELEASES, C_STICKY, contact_gap, displace,
                      select)
@@ -83,12 +83,15 @@ def _place(st, t, scale, q, tpl_pts, tpl_rad, tpl_off, region, walls, gi, gf, co
             if math.hypot(px - region[5], py - region[6]) + A[i] > region[7]:
                 return False, m, cx, cy, 0.0
     # above every column top and every upward-facing wall
-    rmax = gf[8]
     cz = -INF
     for i in range(m):
         px, py = cx + rel[i, 0], cy + rel[i, 1]
-        reach = A[i] + rmax
-        top = column_top(gi, gf, col_top, px - reach, px + reach, py - reach, py + reach)
+        top = -INF
+        for lev in range(gi.shape[0]):
+            reach = A[i] + gf[lev, 8]
+            t_lev = column_top(gi, gf, lev, col_top, px - reach, px + reach, py - reach, py + reach)
+            if t_lev > top:
+                top = t_lev
         need = top + A[i] + margin - rel[i, 2]
         if need > cz:
             cz = need
@@ -100,7 +103,7 @@ def _place(st, t, scale, q, tpl_pts, tpl_rad, tpl_off, region, walls, gi, gf, co
                     cz = need
     if not math.isfinite(cz):
         # nothing below at all: start at the bottom of the grid (the fall will report it)
-        cz = gf[2]
+        cz = gf[0, 2]
     for i in range(m):
         P[i, 0], P[i, 1], P[i, 2] = cx + rel[i, 0], cy + rel[i, 1], cz + rel[i, 2]
         for w in range(nw):
@@ -340,7 +343,9 @@ def run(k0, k1, seed, iparams, fparams, tpl_pts, tpl_rad, tpl_off, tpl_cum, tpl_
         # room for it?
         n0 = nfix[0]
         for i in range(m):
-            if cell_z(gf, P[i, 2]) >= gi[2]:
+            lev = fits(gi, gf, P[i, 2], A[i])
+            if lev >= 0:
+                nfix[1] = lev
                 counters[:] = saved
                 return ST_GRID_FULL, k
         if contact_off[k] + nk > contact_sph.shape[0]:
@@ -349,17 +354,17 @@ def run(k0, k1, seed, iparams, fparams, tpl_pts, tpl_rad, tpl_off, tpl_cum, tpl_
         # wrap into the periodic cell: the centre of mass first, the spheres with it
         sx = 0.0
         sy = 0.0
-        if gi[3]:
-            sx = -math.floor(c[0] / gf[6]) * gf[6]
-        if gi[4]:
-            sy = -math.floor(c[1] / gf[7]) * gf[7]
+        if gi[0, 3]:
+            sx = -math.floor(c[0] / gf[0, 6]) * gf[0, 6]
+        if gi[0, 4]:
+            sy = -math.floor(c[1] / gf[0, 7]) * gf[0, 7]
         for i in range(m):
             x = P[i, 0] + sx
             y = P[i, 1] + sy
-            if gi[3]:
-                x -= math.floor(x / gf[6]) * gf[6]
-            if gi[4]:
-                y -= math.floor(y / gf[7]) * gf[7]
+            if gi[0, 3]:
+                x -= math.floor(x / gf[0, 6]) * gf[0, 6]
+            if gi[0, 4]:
+                y -= math.floor(y / gf[0, 7]) * gf[0, 7]
             fpos[n0 + i, 0], fpos[n0 + i, 1], fpos[n0 + i, 2] = x, y, P[i, 2]
             frad[n0 + i] = A[i]
             insert(gi, gf, head, nxt, col_top, fpos, frad, n0 + i)

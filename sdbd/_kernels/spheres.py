@@ -33,7 +33,7 @@ from numba import njit, uint64
 from .geometry import (INF, TWO_PI, arc_window_box, bottom_angle, cross, height_crossing_angle, pivot_release_angle,
                        plane_contact_angle, plane_contact_distance, rotate_point, sphere_contact_angle,
                        sphere_contact_distance)
-from .grid import _axis_range, columns_max, wrap_index
+from .grid import _axis_range, columns_max, depth_below, level_of, search_cell, wrap_index
 from .motion import (C_BOTTOMS, C_CANDIDATES, C_CONTACT_EVENTS, C_EVENTS, C_FLOOR_ONLY, C_FROZEN_GUARD, C_GUARD,
                      C_HANG_ONE, C_HANG_TWO, C_MAX_EVENTS, C_OVERLAP, C_RANDOM_AXIS, C_REDROPS, C_RELEASES,
                      C_SECOND_ORDER, C_STICKY, C_TRIAL_STEP, C_WINDOWS)
@@ -195,16 +195,24 @@ def _consider(t, j, sx, sy, best, tie_eps, ties, ntie):
 
 
 @njit(cache=True, nogil=True, inline="always", error_model="numpy")
-def _top_layer(col_top, i0, i1, j0, j1, nx, ny, perx, pery, lx, ly, z0, hz, kz1):
+def _top_layer(col_top, off, i0, i1, j0, j1, nx, ny, perx, pery, lx, ly, z0, hz, kz1):
     """``kz1`` lowered to the highest grid layer that holds a sphere centre in the columns
-    ``[i0, i1] × [j0, j1]``: every sphere centre of a column lies below its ``col_top`` (the
+    ``[i0, i1] × [j0, j1]`` (columns from ``off``): every sphere centre of a column lies below its ``col_top`` (the
     highest ``z + r``), so the layers above hold nothing and the scan skips them (the spheres met,
     and their order, are unchanged)."""
-    top = columns_max(col_top, i0, i1, j0, j1, nx, ny, perx, pery, lx, ly)
+    top = columns_max(col_top, off, i0, i1, j0, j1, nx, ny, perx, pery, lx, ly)
     if top == -np.inf:
         return -1
     kt = int(math.floor((top - z0) / hz))
     return kt if kt < kz1 else kz1
+
+
+@njit(cache=True, nogil=True, inline="always", error_model="numpy")
+def _level(gi, gf, lev):
+    """One grid level's geometry: ``(nx, ny, nz, head_offset, column_offset, x0, y0, z0, hx, hy,
+    hz, rmax)`` (see :mod:`sdbd._kernels.grid`)."""
+    return (gi[lev, 0], gi[lev, 1], gi[lev, 2], gi[lev, 5], gi[lev, 6], gf[lev, 0], gf[lev, 1], gf[lev, 2],
+            gf[lev, 3], gf[lev, 4], gf[lev, 5], gf[lev, 8])
 
 
 # ------------------------------------------------------------------------- the loop
@@ -218,10 +226,10 @@ def run_spheres(k0, k1, seed, iparams, fparams, tpl_rad, tpl_cum, tpl_size_kind,
     max_events, guard_policy, sticky_wall, max_redrops = iparams[0], iparams[1], iparams[2], iparams[3]
     tol_touch, tol_rate, tol_steep, trial, overlap_bound, margin0 = (fparams[0], fparams[1], fparams[2],
                                                                      fparams[3], fparams[4], fparams[5])
-    nx, ny, nz = gi[0], gi[1], gi[2]
-    perx, pery = gi[3] != 0, gi[4] != 0
-    x0, y0, z0, hx, hy, hz, lx, ly = gf[0], gf[1], gf[2], gf[3], gf[4], gf[5], gf[6], gf[7]
-    cell = min(gf[3], gf[4], gf[5])
+    nlev = gi.shape[0]
+    perx, pery = gi[0, 3] != 0, gi[0, 4] != 0
+    lx, ly = gf[0, 6], gf[0, 7]
+    cell = search_cell(gf)
     nw = walls.shape[0]
     ntpl = tpl_cum.shape[0]
     kcap = 4096
@@ -290,11 +298,15 @@ def run_spheres(k0, k1, seed, iparams, fparams, tpl_rad, tpl_cum, tpl_size_kind,
                     if math.hypot(px - region[5], py - region[6]) + a > region[7]:
                         ok = False
                 if ok:
-                    rmax = gf[8]
-                    reach = a + rmax
-                    i0, i1 = _axis_range(px - reach, px + reach, x0, hx, nx, perx)
-                    j0, j1 = _axis_range(py - reach, py + reach, y0, hy, ny, pery)
-                    top = columns_max(col_top, i0, i1, j0, j1, nx, ny, perx, pery, lx, ly)
+                    top = -np.inf
+                    for lev in range(nlev):
+                        nx, ny, nz, hoff, coff, x0, y0, z0, hx, hy, hz, rmax = _level(gi, gf, lev)
+                        reach = a + rmax
+                        i0, i1 = _axis_range(px - reach, px + reach, x0, hx, nx, perx)
+                        j0, j1 = _axis_range(py - reach, py + reach, y0, hy, ny, pery)
+                        t_lev = columns_max(col_top, coff, i0, i1, j0, j1, nx, ny, perx, pery, lx, ly)
+                        if t_lev > top:
+                            top = t_lev
                     cz = -INF
                     need = top + a + margin - 0.0
                     if need > cz:
@@ -306,7 +318,7 @@ def run_spheres(k0, k1, seed, iparams, fparams, tpl_rad, tpl_cum, tpl_size_kind,
                             if need > cz:
                                 cz = need
                     if not math.isfinite(cz):
-                        cz = gf[2]
+                        cz = gf[0, 2]
                     break
                 if not nan_g:
                     break
@@ -502,7 +514,6 @@ def run_spheres(k0, k1, seed, iparams, fparams, tpl_rad, tpl_cum, tpl_size_kind,
                 counters[C_EVENTS] += 1
                 tie_eps = 4.0 * touch * bscale
                 ntie = 0
-                rmax = gf[8]
                 if mv[0] != 0.0:
                     ux, uy, uz = mv[1], mv[2], mv[3]
                     ox, oy, oz = mv[4], mv[5], mv[6]
@@ -569,58 +580,61 @@ def run_spheres(k0, k1, seed, iparams, fparams, tpl_rad, tpl_cum, tpl_size_kind,
                         counters[C_WINDOWS] += 1
                         half = 0.5 * (t1 - t0)
                         cm, sm = math.cos(t0 + half), math.sin(t0 + half)
-                        mx, my, mz, xlo, xhi, ylo, yhi, zlo, zhi = arc_window_box(
-                            ox, oy, oz, ux, uy, uz, par, q0, q1, q2, w0, w1, w2, rr, cm, sm, half, a + rmax)
                         arc = rr * half + a
-                        # grid.gather over the box, candidates processed in the same order
-                        i0, i1 = _axis_range(xlo, xhi, x0, hx, nx, perx)
-                        j0, j1 = _axis_range(ylo, yhi, y0, hy, ny, pery)
-                        kz0 = int(math.floor((zlo - z0) / hz))
-                        kz1 = int(math.floor((zhi - z0) / hz))
-                        if kz0 < 0:
-                            kz0 = 0
-                        if kz1 > nz - 1:
-                            kz1 = nz - 1
-                        kz1 = _top_layer(col_top, i0, i1, j0, j1, nx, ny, perx, pery, lx, ly, z0, hz, kz1)
                         ncand = 0
-                        for kz in range(kz0, kz1 + 1):
-                            for jj in range(j0, j1 + 1):
-                                jw, shy = wrap_index(jj, ny, pery, ly)
-                                for ii in range(i0, i1 + 1):
-                                    iw, shx = wrap_index(ii, nx, perx, lx)
-                                    j = head[(kz * ny + jw) * nx + iw]
-                                    while j >= 0:
-                                        ncand += 1
-                                        fx, fy, fz = fpos[j, 0] + shx, fpos[j, 1] + shy, fpos[j, 2]
-                                        ex, ey, ez = fx - mx, fy - my, fz - mz
-                                        bj = frad[j]
-                                        lim2 = arc + bj
-                                        if ex * ex + ey * ey + ez * ez <= lim2 * lim2:
-                                            # reject spheres that do not meet the circle of p at all
-                                            # (no root: first_upcrossing gives inf), with a margin far
-                                            # above round-off
-                                            fdx, fdy, fdz = fx - ox, fy - oy, fz - oz
-                                            fpar = fdx * ux + fdy * uy + fdz * uz
-                                            f0, f1, f2 = fdx - fpar * ux, fdy - fpar * uy, fdz - fpar * uz
-                                            fr = math.sqrt(f0 * f0 + f1 * f1 + f2 * f2)
-                                            dpar = par - fpar
-                                            dr = rr - fr
-                                            touchd = a + bj
-                                            if dpar * dpar + dr * dr <= touchd * touchd * (1.0 + 1e-9) + 1e-12 * (
-                                                    rr * rr + fr * fr + dpar * dpar):
-                                                kf = -1
-                                                for kk in range(nk):
-                                                    if ck_other[kk] == j and ck_sx[kk] == shx and ck_sy[kk] == shy:
-                                                        kf = kk
-                                                        break
-                                                if not (kf >= 0 and (ck_group[kf] == g1 or ck_group[kf] == g2)):
-                                                    tt = sphere_contact_angle(px, py, pz, fx, fy, fz, a + bj,
-                                                                              ox, oy, oz, ux, uy, uz, search)
-                                                    if not (kf >= 0 and tt < theta_eps):
-                                                        if tt <= best + teps:
-                                                            best, ntie = _consider(tt, j, shx, shy, best, teps, ties,
-                                                                                   ntie)
-                                        j = nxt[j]
+                        # every grid level with its own reach, the levels in order (as grid.gather's callers)
+                        for lev in range(nlev):
+                            nx, ny, nz, hoff, coff, x0, y0, z0, hx, hy, hz, rmax = _level(gi, gf, lev)
+                            mx, my, mz, xlo, xhi, ylo, yhi, zlo, zhi = arc_window_box(
+                                ox, oy, oz, ux, uy, uz, par, q0, q1, q2, w0, w1, w2, rr, cm, sm, half, a + rmax)
+                            # grid.gather over the box, candidates processed in the same order
+                            i0, i1 = _axis_range(xlo, xhi, x0, hx, nx, perx)
+                            j0, j1 = _axis_range(ylo, yhi, y0, hy, ny, pery)
+                            kz0 = int(math.floor((zlo - z0) / hz))
+                            kz1 = int(math.floor((zhi - z0) / hz))
+                            if kz0 < 0:
+                                kz0 = 0
+                            if kz1 > nz - 1:
+                                kz1 = nz - 1
+                            kz1 = _top_layer(col_top, coff, i0, i1, j0, j1, nx, ny, perx, pery, lx, ly, z0, hz, kz1)
+                            for kz in range(kz0, kz1 + 1):
+                                for jj in range(j0, j1 + 1):
+                                    jw, shy = wrap_index(jj, ny, pery, ly)
+                                    for ii in range(i0, i1 + 1):
+                                        iw, shx = wrap_index(ii, nx, perx, lx)
+                                        j = head[hoff + (kz * ny + jw) * nx + iw]
+                                        while j >= 0:
+                                            ncand += 1
+                                            fx, fy, fz = fpos[j, 0] + shx, fpos[j, 1] + shy, fpos[j, 2]
+                                            ex, ey, ez = fx - mx, fy - my, fz - mz
+                                            bj = frad[j]
+                                            lim2 = arc + bj
+                                            if ex * ex + ey * ey + ez * ez <= lim2 * lim2:
+                                                # reject spheres that do not meet the circle of p at all
+                                                # (no root: first_upcrossing gives inf), with a margin far
+                                                # above round-off
+                                                fdx, fdy, fdz = fx - ox, fy - oy, fz - oz
+                                                fpar = fdx * ux + fdy * uy + fdz * uz
+                                                f0, f1, f2 = fdx - fpar * ux, fdy - fpar * uy, fdz - fpar * uz
+                                                fr = math.sqrt(f0 * f0 + f1 * f1 + f2 * f2)
+                                                dpar = par - fpar
+                                                dr = rr - fr
+                                                touchd = a + bj
+                                                if dpar * dpar + dr * dr <= touchd * touchd * (1.0 + 1e-9) + 1e-12 * (
+                                                        rr * rr + fr * fr + dpar * dpar):
+                                                    kf = -1
+                                                    for kk in range(nk):
+                                                        if ck_other[kk] == j and ck_sx[kk] == shx and ck_sy[kk] == shy:
+                                                            kf = kk
+                                                            break
+                                                    if not (kf >= 0 and (ck_group[kf] == g1 or ck_group[kf] == g2)):
+                                                        tt = sphere_contact_angle(px, py, pz, fx, fy, fz, a + bj,
+                                                                                  ox, oy, oz, ux, uy, uz, search)
+                                                        if not (kf >= 0 and tt < theta_eps):
+                                                            if tt <= best + teps:
+                                                                best, ntie = _consider(tt, j, shx, shy, best, teps, ties,
+                                                                                       ntie)
+                                            j = nxt[j]
                         counters[C_CANDIDATES] += ncand
                         if best < search:
                             search = best
@@ -657,56 +671,58 @@ def run_spheres(k0, k1, seed, iparams, fparams, tpl_rad, tpl_cum, tpl_size_kind,
                         zmin = INF
                         if pz - a < zmin:
                             zmin = pz - a
-                        search = max(0.0, (zmin - gf[2] + 2.0 * gf[8] + gf[5]) / -vz)
+                        search = max(0.0, depth_below(gf, zmin) / -vz)
                     if not math.isfinite(search):
                         return ST_FELL_OUT, k
                     t0 = 0.0
-                    reach = a + rmax
                     while t0 < search:
                         t1 = min(search, t0 + cell)
                         counters[C_WINDOWS] += 1
                         xa, ya, za = px + t0 * vx, py + t0 * vy, pz + t0 * vz
                         xb, yb, zb = px + t1 * vx, py + t1 * vy, pz + t1 * vz
                         seg = t1 - t0
-                        i0, i1 = _axis_range(min(xa, xb) - reach, max(xa, xb) + reach, x0, hx, nx, perx)
-                        j0, j1 = _axis_range(min(ya, yb) - reach, max(ya, yb) + reach, y0, hy, ny, pery)
-                        kz0 = int(math.floor((min(za, zb) - reach - z0) / hz))
-                        kz1 = int(math.floor((max(za, zb) + reach - z0) / hz))
-                        if kz0 < 0:
-                            kz0 = 0
-                        if kz1 > nz - 1:
-                            kz1 = nz - 1
-                        kz1 = _top_layer(col_top, i0, i1, j0, j1, nx, ny, perx, pery, lx, ly, z0, hz, kz1)
                         ncand = 0
-                        for kz in range(kz0, kz1 + 1):
-                            for jj in range(j0, j1 + 1):
-                                jw, shy = wrap_index(jj, ny, pery, ly)
-                                for ii in range(i0, i1 + 1):
-                                    iw, shx = wrap_index(ii, nx, perx, lx)
-                                    j = head[(kz * ny + jw) * nx + iw]
-                                    while j >= 0:
-                                        ncand += 1
-                                        fx, fy, fz = fpos[j, 0] + shx, fpos[j, 1] + shy, fpos[j, 2]
-                                        ex, ey, ez = fx - xa, fy - ya, fz - za
-                                        along = ex * vx + ey * vy + ez * vz
-                                        if along < 0.0:
-                                            along = 0.0
-                                        elif along > seg:
-                                            along = seg
-                                        ex, ey, ez = ex - along * vx, ey - along * vy, ez - along * vz
-                                        bj = frad[j]
-                                        lim2 = a + bj
-                                        if ex * ex + ey * ey + ez * ez <= lim2 * lim2:
-                                            kf = -1
-                                            for kk in range(nk):
-                                                if ck_other[kk] == j and ck_sx[kk] == shx and ck_sy[kk] == shy:
-                                                    kf = kk
-                                                    break
-                                            if kf < 0:
-                                                tt = sphere_contact_distance(px, py, pz, fx, fy, fz, a + bj, vx, vy, vz)
-                                                if tt <= best + tie_eps:
-                                                    best, ntie = _consider(tt, j, shx, shy, best, tie_eps, ties, ntie)
-                                        j = nxt[j]
+                        for lev in range(nlev):
+                            nx, ny, nz, hoff, coff, x0, y0, z0, hx, hy, hz, rmax = _level(gi, gf, lev)
+                            reach = a + rmax
+                            i0, i1 = _axis_range(min(xa, xb) - reach, max(xa, xb) + reach, x0, hx, nx, perx)
+                            j0, j1 = _axis_range(min(ya, yb) - reach, max(ya, yb) + reach, y0, hy, ny, pery)
+                            kz0 = int(math.floor((min(za, zb) - reach - z0) / hz))
+                            kz1 = int(math.floor((max(za, zb) + reach - z0) / hz))
+                            if kz0 < 0:
+                                kz0 = 0
+                            if kz1 > nz - 1:
+                                kz1 = nz - 1
+                            kz1 = _top_layer(col_top, coff, i0, i1, j0, j1, nx, ny, perx, pery, lx, ly, z0, hz, kz1)
+                            for kz in range(kz0, kz1 + 1):
+                                for jj in range(j0, j1 + 1):
+                                    jw, shy = wrap_index(jj, ny, pery, ly)
+                                    for ii in range(i0, i1 + 1):
+                                        iw, shx = wrap_index(ii, nx, perx, lx)
+                                        j = head[hoff + (kz * ny + jw) * nx + iw]
+                                        while j >= 0:
+                                            ncand += 1
+                                            fx, fy, fz = fpos[j, 0] + shx, fpos[j, 1] + shy, fpos[j, 2]
+                                            ex, ey, ez = fx - xa, fy - ya, fz - za
+                                            along = ex * vx + ey * vy + ez * vz
+                                            if along < 0.0:
+                                                along = 0.0
+                                            elif along > seg:
+                                                along = seg
+                                            ex, ey, ez = ex - along * vx, ey - along * vy, ez - along * vz
+                                            bj = frad[j]
+                                            lim2 = a + bj
+                                            if ex * ex + ey * ey + ez * ez <= lim2 * lim2:
+                                                kf = -1
+                                                for kk in range(nk):
+                                                    if ck_other[kk] == j and ck_sx[kk] == shx and ck_sy[kk] == shy:
+                                                        kf = kk
+                                                        break
+                                                if kf < 0:
+                                                    tt = sphere_contact_distance(px, py, pz, fx, fy, fz, a + bj, vx, vy, vz)
+                                                    if tt <= best + tie_eps:
+                                                        best, ntie = _consider(tt, j, shx, shy, best, tie_eps, ties, ntie)
+                                            j = nxt[j]
                         counters[C_CANDIDATES] += ncand
                         if best < search:
                             search = best
@@ -804,10 +820,13 @@ def run_spheres(k0, k1, seed, iparams, fparams, tpl_rad, tpl_cum, tpl_size_kind,
         elif ng == n_sphere_pivots and ng == 2:
             counters[C_HANG_TWO] += 1
         n0 = nfix[0]
+        lev = level_of(gf, a)
+        nx, ny, nz, hoff, coff, x0, y0, z0, hx, hy, hz, rmax = _level(gi, gf, lev)
         izf = int(math.floor((pz - z0) / hz))
         if izf < 0:
             izf = 0
         if izf >= nz:
+            nfix[1] = lev
             counters[:] = saved
             return ST_GRID_FULL, k
         co = contact_off[k]
@@ -845,14 +864,14 @@ def run_spheres(k0, k1, seed, iparams, fparams, tpl_rad, tpl_cum, tpl_size_kind,
         elif iy >= ny:
             iy = ny - 1
         col = iy * nx + ix
-        cidx = izf * nx * ny + col
+        cidx = hoff + izf * nx * ny + col
         nxt[n0] = head[cidx]
         head[cidx] = n0
         top = pz + a
-        if top > col_top[col]:
-            col_top[col] = top
-        if a > gf[8]:
-            gf[8] = a
+        if top > col_top[coff + col]:
+            col_top[coff + col] = top
+        if a > gf[lev, 8]:
+            gf[lev, 8] = a
         nfix[0] = n0 + 1
         if write_tpl:
             body_tpl[k] = t

@@ -139,8 +139,8 @@ def _extremes(full: bool):
 
     # size ratio 1:50: spheres of diameter 0.1 and 5 (a few large ones, ~10 in quick, ~30 in
     # full, among many small ones: equal solid volume would need 125 000 small per large)
-    # (the kernels' search grid is sized by the largest sphere, so the cost of this case grows
-    # about quadratically with the number of small spheres per column: sizes are chosen to finish)
+    # (the small and the large spheres are searched on grid levels of their own size; with one
+    # level sized by the large spheres this case cost O(N^2): 297 s for the full size, now ~2 s)
     n_small = 100_000 if full else 5_000
     base = 12.0 if full else 6.0
     frac = 1e-4 if full else 1e-3
