@@ -45,29 +45,27 @@ def level_of(gf, r):
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
+def _cell(v, origin, h, n, periodic):
+    """Cell index of the coordinate ``v`` on one horizontal axis: wrapped when periodic, else
+    clamped to the edge cells (spheres beyond an open edge are stored there)."""
+    i = int(math.floor((v - origin) / h))
+    if periodic:
+        i = i % n
+    elif i < 0:
+        i = 0
+    elif i >= n:
+        i = n - 1
+    return i
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
 def cell_x(gi, gf, lev, x):
-    ix = int(math.floor((x - gf[lev, 0]) / gf[lev, 3]))
-    nx = gi[lev, 0]
-    if gi[lev, 3]:
-        ix = ix % nx
-    elif ix < 0:
-        ix = 0
-    elif ix >= nx:
-        ix = nx - 1
-    return ix
+    return _cell(x, gf[lev, 0], gf[lev, 3], gi[lev, 0], gi[lev, 3] != 0)
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def cell_y(gi, gf, lev, y):
-    iy = int(math.floor((y - gf[lev, 1]) / gf[lev, 4]))
-    ny = gi[lev, 1]
-    if gi[lev, 4]:
-        iy = iy % ny
-    elif iy < 0:
-        iy = 0
-    elif iy >= ny:
-        iy = ny - 1
-    return iy
+    return _cell(y, gf[lev, 1], gf[lev, 4], gi[lev, 1], gi[lev, 4] != 0)
 
 
 @njit(cache=True, nogil=True, error_model="numpy")

@@ -33,7 +33,7 @@ from numba import njit, uint64
 from .geometry import (INF, TWO_PI, arc_window_box, bottom_angle, cross, height_crossing_angle, pivot_release_angle,
                        plane_contact_angle, plane_contact_distance, rotate_point, sphere_contact_angle,
                        sphere_contact_distance)
-from .grid import _axis_range, columns_max, depth_below, level_of, search_cell, wrap_index
+from .grid import _axis_range, _cell, columns_max, depth_below, level_of, search_cell, wrap_index
 from .motion import (C_BOTTOMS, C_CANDIDATES, C_CONTACT_EVENTS, C_EVENTS, C_FLOOR_ONLY, C_FROZEN_GUARD, C_GUARD,
                      C_HANG_ONE, C_HANG_TWO, C_MAX_EVENTS, C_OVERLAP, C_RANDOM_AXIS, C_REDROPS, C_RELEASES,
                      C_SECOND_ORDER, C_STICKY, C_TRIAL_STEP, C_WINDOWS)
@@ -205,6 +205,23 @@ def _top_layer(col_top, off, i0, i1, j0, j1, nx, ny, perx, pery, lx, ly, z0, hz,
         return -1
     kt = int(math.floor((top - z0) / hz))
     return kt if kt < kz1 else kz1
+
+
+@njit(cache=True, nogil=True, inline="always", error_model="numpy")
+def _window_cells(col_top, xlo, xhi, ylo, yhi, zlo, zhi, nx, ny, nz, coff, x0, y0, z0, hx, hy, hz, perx, pery, lx,
+                  ly):
+    """The cell ranges ``(i0, i1, j0, j1, kz0, kz1)`` of one grid level that a search box
+    overlaps (as ``grid.gather``), the top layer lowered by :func:`_top_layer`."""
+    i0, i1 = _axis_range(xlo, xhi, x0, hx, nx, perx)
+    j0, j1 = _axis_range(ylo, yhi, y0, hy, ny, pery)
+    kz0 = int(math.floor((zlo - z0) / hz))
+    kz1 = int(math.floor((zhi - z0) / hz))
+    if kz0 < 0:
+        kz0 = 0
+    if kz1 > nz - 1:
+        kz1 = nz - 1
+    kz1 = _top_layer(col_top, coff, i0, i1, j0, j1, nx, ny, perx, pery, lx, ly, z0, hz, kz1)
+    return i0, i1, j0, j1, kz0, kz1
 
 
 @njit(cache=True, nogil=True, inline="always", error_model="numpy")
@@ -588,15 +605,9 @@ def run_spheres(k0, k1, seed, iparams, fparams, tpl_rad, tpl_cum, tpl_size_kind,
                             mx, my, mz, xlo, xhi, ylo, yhi, zlo, zhi = arc_window_box(
                                 ox, oy, oz, ux, uy, uz, par, q0, q1, q2, w0, w1, w2, rr, cm, sm, half, a + rmax)
                             # grid.gather over the box, candidates processed in the same order
-                            i0, i1 = _axis_range(xlo, xhi, x0, hx, nx, perx)
-                            j0, j1 = _axis_range(ylo, yhi, y0, hy, ny, pery)
-                            kz0 = int(math.floor((zlo - z0) / hz))
-                            kz1 = int(math.floor((zhi - z0) / hz))
-                            if kz0 < 0:
-                                kz0 = 0
-                            if kz1 > nz - 1:
-                                kz1 = nz - 1
-                            kz1 = _top_layer(col_top, coff, i0, i1, j0, j1, nx, ny, perx, pery, lx, ly, z0, hz, kz1)
+                            i0, i1, j0, j1, kz0, kz1 = _window_cells(col_top, xlo, xhi, ylo, yhi, zlo, zhi, nx, ny,
+                                                                     nz, coff, x0, y0, z0, hx, hy, hz, perx, pery,
+                                                                     lx, ly)
                             for kz in range(kz0, kz1 + 1):
                                 for jj in range(j0, j1 + 1):
                                     jw, shy = wrap_index(jj, ny, pery, ly)
@@ -685,15 +696,10 @@ def run_spheres(k0, k1, seed, iparams, fparams, tpl_rad, tpl_cum, tpl_size_kind,
                         for lev in range(nlev):
                             nx, ny, nz, hoff, coff, x0, y0, z0, hx, hy, hz, rmax = _level(gi, gf, lev)
                             reach = a + rmax
-                            i0, i1 = _axis_range(min(xa, xb) - reach, max(xa, xb) + reach, x0, hx, nx, perx)
-                            j0, j1 = _axis_range(min(ya, yb) - reach, max(ya, yb) + reach, y0, hy, ny, pery)
-                            kz0 = int(math.floor((min(za, zb) - reach - z0) / hz))
-                            kz1 = int(math.floor((max(za, zb) + reach - z0) / hz))
-                            if kz0 < 0:
-                                kz0 = 0
-                            if kz1 > nz - 1:
-                                kz1 = nz - 1
-                            kz1 = _top_layer(col_top, coff, i0, i1, j0, j1, nx, ny, perx, pery, lx, ly, z0, hz, kz1)
+                            i0, i1, j0, j1, kz0, kz1 = _window_cells(
+                                col_top, min(xa, xb) - reach, max(xa, xb) + reach, min(ya, yb) - reach,
+                                max(ya, yb) + reach, min(za, zb) - reach, max(za, zb) + reach, nx, ny, nz, coff, x0,
+                                y0, z0, hx, hy, hz, perx, pery, lx, ly)
                             for kz in range(kz0, kz1 + 1):
                                 for jj in range(j0, j1 + 1):
                                     jw, shy = wrap_index(jj, ny, pery, ly)
@@ -849,20 +855,8 @@ def run_spheres(k0, k1, seed, iparams, fparams, tpl_rad, tpl_cum, tpl_size_kind,
         fpos[n0, 0], fpos[n0, 1], fpos[n0, 2] = x, y, pz
         frad[n0] = a
         # grid.insert
-        ix = int(math.floor((x - x0) / hx))
-        if perx:
-            ix = ix % nx
-        elif ix < 0:
-            ix = 0
-        elif ix >= nx:
-            ix = nx - 1
-        iy = int(math.floor((y - y0) / hy))
-        if pery:
-            iy = iy % ny
-        elif iy < 0:
-            iy = 0
-        elif iy >= ny:
-            iy = ny - 1
+        ix = _cell(x, x0, hx, nx, perx)
+        iy = _cell(y, y0, hy, ny, pery)
         col = iy * nx + ix
         cidx = hoff + izf * nx * ny + col
         nxt[n0] = head[cidx]
