@@ -35,7 +35,7 @@ GRID_FULL = 2
 CAND_FULL = 3
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True, inline="always", error_model="numpy")
 def level_of(gf, r):
     """The level that stores a sphere of radius ``r``."""
     lev = 0
@@ -113,7 +113,7 @@ def search_cell(gf):
     return cell
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True, inline="always", error_model="numpy")
 def depth_below(gf, z):
     """How far below ``z`` a downward search must go before no fixed sphere can be met:
     ``z - z0 + 2 rmax + hz`` with the lowest origin, largest radius and largest cell height of

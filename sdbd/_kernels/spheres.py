@@ -169,7 +169,24 @@ def _build(kind, sx, sy, sz, tx, ty, tz, cx, cy, cz, px, py, pz, a, tol, s):
     return True, (1.0, ux, uy, uz, sx, sy, sz, r, drawn), s
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True, inline="always", error_model="numpy")
+def _copy(dst, src):
+    """``dst[:] = src`` without the temporary copy numba's slice assignment allocates."""
+    for q in range(src.shape[0]):
+        dst[q] = src[q]
+
+
+@njit(cache=True, nogil=True, inline="always", error_model="numpy")
+def _sole_tie(t, best, tie_eps, ntie):
+    """True when :func:`_consider` (called with ``t <= best + tie_eps``) would leave ``t`` as the
+    only tie: there is none yet, or ``t`` beats the best by more than ``tie_eps`` (every tie
+    lies at or above the best, so none survives). The caller then records it itself: passing
+    ``ties`` to a helper costs an atomic reference-count increment and decrement per call, and
+    this is most calls (one per closer candidate found)."""
+    return ntie == 0 or t + tie_eps < best
+
+
+@njit(cache=True, nogil=True, inline="always", error_model="numpy")
 def _consider(t, j, sx, sy, best, tie_eps, ties, ntie):
     """``events._consider`` for one-sphere bodies; ``ties`` rows are ``(j, sx, sy, t)``."""
     if t > best + tie_eps:
@@ -240,6 +257,27 @@ def run_spheres(k0, k1, seed, iparams, fparams, tpl_rad, tpl_cum, tpl_size_kind,
     """Deposit single-sphere bodies ``k0 .. k1-1`` (see the module docstring). Returns
     ``(status, k)`` like ``loop.run``. ``body_tpl`` / ``body_scale`` of length 0 are not
     written (one template / no size distribution)."""
+    kcap = 4096
+    ints = np.empty((3, kcap), np.int64)
+    floats = np.empty((7, kcap))
+    ties = np.empty((64, 4))
+    saved = np.empty_like(counters)
+    return _run_spheres(k0, k1, seed, iparams, fparams, tpl_rad, tpl_cum, tpl_size_kind, tpl_size_par, tpl_bound,
+                        region, walls, gi, gf, head, nxt, col_top, fpos, frad, nfix, body_tpl, body_scale,
+                        contact_off, contact_other, counters, given_xy, guard_ids, ints[0], floats[0], floats[1],
+                        ints[1], ints[2], floats[2], floats[3], floats[4], floats[5], floats[6], ties, saved)
+
+
+# Compiled without the runtime's reference counting (``_nrt=False``; it allocates nothing, its
+# caller does): with it, every helper that is handed an array (the tie list, the column tops)
+# costs an atomic increment and decrement per call, ~30 per body, ~5 % of the run.
+@njit(cache=True, nogil=True, error_model="numpy", _nrt=False)
+def _run_spheres(k0, k1, seed, iparams, fparams, tpl_rad, tpl_cum, tpl_size_kind, tpl_size_par, tpl_bound,
+                 region, walls, gi, gf, head, nxt, col_top, fpos, frad, nfix, body_tpl, body_scale,
+                 contact_off, contact_other, counters, given_xy, guard_ids, ck_other, ck_sx, ck_sy, ck_group,
+                 g_other, g_sx, g_sy, g_x, g_y, g_z, ties, saved):
+    """:func:`run_spheres` on caller-provided work buffers: the contact list (``ck_*``), its
+    pivot groups (``g_*``), the tie list and a copy of the counters."""
     max_events, guard_policy, sticky_wall, max_redrops = iparams[0], iparams[1], iparams[2], iparams[3]
     tol_touch, tol_rate, tol_steep, trial, overlap_bound, margin0 = (fparams[0], fparams[1], fparams[2],
                                                                      fparams[3], fparams[4], fparams[5])
@@ -249,23 +287,11 @@ def run_spheres(k0, k1, seed, iparams, fparams, tpl_rad, tpl_cum, tpl_size_kind,
     cell = search_cell(gf)
     nw = walls.shape[0]
     ntpl = tpl_cum.shape[0]
-    kcap = 4096
-    ck_other = np.empty(kcap, np.int64)
-    ck_sx = np.empty(kcap)
-    ck_sy = np.empty(kcap)
-    ck_group = np.empty(kcap, np.int64)
-    g_other = np.empty(kcap, np.int64)
-    g_sx = np.empty(kcap)
-    g_sy = np.empty(kcap)
-    g_x = np.empty(kcap)
-    g_y = np.empty(kcap)
-    g_z = np.empty(kcap)
-    ties = np.empty((64, 4))
+    kcap = ck_other.shape[0]
     write_tpl = body_tpl.shape[0] > 0
     write_scale = body_scale.shape[0] > 0
-    saved = np.empty_like(counters)
     for k in range(k0, k1):
-        saved[:] = counters
+        _copy(saved, counters)
         attempt = 0
         while True:
             s = stream_state(seed, k, attempt)
@@ -346,7 +372,7 @@ def run_spheres(k0, k1, seed, iparams, fparams, tpl_rad, tpl_cum, tpl_size_kind,
             if not ok:
                 return ST_NO_FIT, k
             if nfix[0] + 1 > fpos.shape[0]:
-                counters[:] = saved
+                _copy(counters, saved)
                 return ST_SPHERES_FULL, k
             # the body's centre of mass c and its sphere's centre p (equal but for signed zeros)
             px, py, pz = cx + 0.0, cy + 0.0, cz + 0.0
@@ -643,8 +669,14 @@ def run_spheres(k0, k1, seed, iparams, fparams, tpl_rad, tpl_cum, tpl_size_kind,
                                                                                   ox, oy, oz, ux, uy, uz, search)
                                                         if not (kf >= 0 and tt < theta_eps):
                                                             if tt <= best + teps:
-                                                                best, ntie = _consider(tt, j, shx, shy, best, teps, ties,
-                                                                                       ntie)
+                                                                if _sole_tie(tt, best, teps, ntie):
+                                                                    best = tt if tt < best else best
+                                                                    ties[0, 0], ties[0, 1], ties[0, 2] = j, shx, shy
+                                                                    ties[0, 3] = tt
+                                                                    ntie = 1
+                                                                else:
+                                                                    best, ntie = _consider(tt, j, shx, shy, best, teps,
+                                                                                           ties, ntie)
                                             j = nxt[j]
                         counters[C_CANDIDATES] += ncand
                         if best < search:
@@ -727,7 +759,13 @@ def run_spheres(k0, k1, seed, iparams, fparams, tpl_rad, tpl_cum, tpl_size_kind,
                                                 if kf < 0:
                                                     tt = sphere_contact_distance(px, py, pz, fx, fy, fz, a + bj, vx, vy, vz)
                                                     if tt <= best + tie_eps:
-                                                        best, ntie = _consider(tt, j, shx, shy, best, tie_eps, ties, ntie)
+                                                        if _sole_tie(tt, best, tie_eps, ntie):
+                                                            best = tt if tt < best else best
+                                                            ties[0, 0], ties[0, 1], ties[0, 2], ties[0, 3] = j, shx, shy, tt
+                                                            ntie = 1
+                                                        else:
+                                                            best, ntie = _consider(tt, j, shx, shy, best, tie_eps, ties,
+                                                                                   ntie)
                                             j = nxt[j]
                         counters[C_CANDIDATES] += ncand
                         if best < search:
@@ -799,7 +837,7 @@ def run_spheres(k0, k1, seed, iparams, fparams, tpl_rad, tpl_cum, tpl_size_kind,
                 if guard_policy == GUARD_ERROR or guard_policy == GUARD_REDROP:
                     return ST_GUARD, k
                 if counters[C_FROZEN_GUARD] >= guard_ids.shape[0]:
-                    counters[:] = saved
+                    _copy(counters, saved)
                     return ST_GUARD_IDS_FULL, k
                 guard_ids[counters[C_FROZEN_GUARD]] = k
                 counters[C_FROZEN_GUARD] += 1
@@ -833,11 +871,11 @@ def run_spheres(k0, k1, seed, iparams, fparams, tpl_rad, tpl_cum, tpl_size_kind,
             izf = 0
         if izf >= nz:
             nfix[1] = lev
-            counters[:] = saved
+            _copy(counters, saved)
             return ST_GRID_FULL, k
         co = contact_off[k]
         if co + nk > contact_other.shape[0]:
-            counters[:] = saved
+            _copy(counters, saved)
             return ST_CONTACTS_FULL, k
         # wrap into the periodic cell: the centre of mass first, the sphere with it
         shx = 0.0
