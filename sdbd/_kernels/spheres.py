@@ -177,16 +177,6 @@ def _copy(dst, src):
 
 
 @njit(cache=True, nogil=True, inline="always", error_model="numpy")
-def _sole_tie(t, best, tie_eps, ntie):
-    """True when :func:`_consider` (called with ``t <= best + tie_eps``) would leave ``t`` as the
-    only tie: there is none yet, or ``t`` beats the best by more than ``tie_eps`` (every tie
-    lies at or above the best, so none survives). The caller then records it itself: passing
-    ``ties`` to a helper costs an atomic reference-count increment and decrement per call, and
-    this is most calls (one per closer candidate found)."""
-    return ntie == 0 or t + tie_eps < best
-
-
-@njit(cache=True, nogil=True, inline="always", error_model="numpy")
 def _consider(t, j, sx, sy, best, tie_eps, ties, ntie):
     """``events._consider`` for one-sphere bodies; ``ties`` rows are ``(j, sx, sy, t)``."""
     if t > best + tie_eps:
@@ -669,14 +659,8 @@ def _run_spheres(k0, k1, seed, iparams, fparams, tpl_rad, tpl_cum, tpl_size_kind
                                                                                   ox, oy, oz, ux, uy, uz, search)
                                                         if not (kf >= 0 and tt < theta_eps):
                                                             if tt <= best + teps:
-                                                                if _sole_tie(tt, best, teps, ntie):
-                                                                    best = tt if tt < best else best
-                                                                    ties[0, 0], ties[0, 1], ties[0, 2] = j, shx, shy
-                                                                    ties[0, 3] = tt
-                                                                    ntie = 1
-                                                                else:
-                                                                    best, ntie = _consider(tt, j, shx, shy, best, teps,
-                                                                                           ties, ntie)
+                                                                best, ntie = _consider(tt, j, shx, shy, best, teps, ties,
+                                                                                       ntie)
                                             j = nxt[j]
                         counters[C_CANDIDATES] += ncand
                         if best < search:
@@ -759,13 +743,7 @@ def _run_spheres(k0, k1, seed, iparams, fparams, tpl_rad, tpl_cum, tpl_size_kind
                                                 if kf < 0:
                                                     tt = sphere_contact_distance(px, py, pz, fx, fy, fz, a + bj, vx, vy, vz)
                                                     if tt <= best + tie_eps:
-                                                        if _sole_tie(tt, best, tie_eps, ntie):
-                                                            best = tt if tt < best else best
-                                                            ties[0, 0], ties[0, 1], ties[0, 2], ties[0, 3] = j, shx, shy, tt
-                                                            ntie = 1
-                                                        else:
-                                                            best, ntie = _consider(tt, j, shx, shy, best, tie_eps, ties,
-                                                                                   ntie)
+                                                        best, ntie = _consider(tt, j, shx, shy, best, tie_eps, ties, ntie)
                                             j = nxt[j]
                         counters[C_CANDIDATES] += ncand
                         if best < search:
