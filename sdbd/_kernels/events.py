@@ -14,7 +14,7 @@ from numba import njit
 
 from .geometry import (INF, TWO_PI, arc_window_box, bottom_angle, decompose, direction_release_angle, height_crossing_angle,
                        pivot_release_angle, plane_contact_angle, plane_contact_distance, sphere_contact_angle,
-                       sphere_contact_distance, wall_release_angle_about)
+                       sphere_contact_distance, wall_release_angle_about, window_angles)
 from .grid import depth_below, gather, search_cell
 from .motion import C_CANDIDATES, C_WINDOWS, pivot_position
 
@@ -162,7 +162,7 @@ def rotation_contacts(mv, lim, P, A, m, kept1, kept2, ck_sphere, ck_other, ck_sx
         t1 = search if rax * (search - t0) <= cell else t0 + cell / rax
         counters[C_WINDOWS] += 1
         half = 0.5 * (t1 - t0)
-        cm, sm = math.cos(t0 + half), math.sin(t0 + half)
+        cm, sm, ch, sh = window_angles(t0, half)
         for i in range(m):
             par, q0, q1, q2, w0, w1, w2 = decompose(P[i, 0], P[i, 1], P[i, 2], ox, oy, oz, ux, uy, uz)
             rr = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2)
@@ -170,7 +170,8 @@ def rotation_contacts(mv, lim, P, A, m, kept1, kept2, ck_sphere, ck_other, ck_sx
             n = 0
             for lev in range(gi.shape[0]):
                 mx, my, mz, xlo, xhi, ylo, yhi, zlo, zhi = arc_window_box(ox, oy, oz, ux, uy, uz, par, q0, q1, q2, w0,
-                                                                          w1, w2, rr, cm, sm, half, A[i] + gf[lev, 8])
+                                                                          w1, w2, rr, cm, sm, ch, sh, half,
+                                                                          A[i] + gf[lev, 8])
                 n = gather(gi, gf, lev, head, nxt, xlo, xhi, ylo, yhi, zlo, zhi, cand_idx, cand_sx, cand_sy, n)
                 if n < 0:
                     return 3, 0.0, 0

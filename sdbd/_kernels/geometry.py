@@ -74,10 +74,22 @@ def rotate_point(px, py, pz, ox, oy, oz, ux, uy, uz, cs, sn):
 
 
 @njit(cache=True, nogil=True, inline="always", error_model="numpy")
-def arc_window_box(ox, oy, oz, ux, uy, uz, par, q0, q1, q2, w0, w1, w2, rr, cm, sm, half, pad):
+def window_angles(t0, half):
+    """``(cos θm, sin θm, cos half, sin half)`` of the search window ``[t0, t0 + 2 half]`` with
+    midpoint ``θm = t0 + half``. The first window (``t0 = 0``) has ``θm = half``: one ``sincos``
+    instead of two, for most windows."""
+    ch, sh = math.cos(half), math.sin(half)
+    if t0 == 0.0:
+        return ch, sh, ch, sh
+    return math.cos(t0 + half), math.sin(t0 + half), ch, sh
+
+
+@njit(cache=True, nogil=True, inline="always", error_model="numpy")
+def arc_window_box(ox, oy, oz, ux, uy, uz, par, q0, q1, q2, w0, w1, w2, rr, cm, sm, ch, sh, half, pad):
     """Axis-aligned box holding every point within ``pad`` of the arc ``p(θ)``, ``θ`` in
     ``[θm - half, θm + half]`` of the circle ``O + par u + q cos θ + w sin θ``
-    of radius ``rr`` (``cm, sm = cos θm, sin θm``).
+    of radius ``rr`` (``cm, sm = cos θm, sin θm``; ``ch, sh = cos half, sin half``, see
+    :func:`window_angles`).
 
     Returns ``(mx, my, mz, xlo, xhi, ylo, yhi, zlo, zhi)``, ``m`` the arc's midpoint. The box is
     the intersection of two that both hold the arc: the cube of half-side ``rr·half`` (its
@@ -91,7 +103,6 @@ def arc_window_box(ox, oy, oz, ux, uy, uz, par, q0, q1, q2, w0, w1, w2, rr, cm, 
     my = ay + q1 * cm + w1 * sm
     mz = az + q2 * cm + w2 * sm
     ball = rr * half + pad
-    ch, sh = math.cos(half), math.sin(half)
     grow = rr * (1.0 - ch) + pad
     # chord: centre a + R ch, half-extent |T| sh (R, T: radial and tangent vectors at θm)
     rx, ry, rz = q0 * cm + w0 * sm, q1 * cm + w1 * sm, q2 * cm + w2 * sm

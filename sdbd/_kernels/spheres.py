@@ -32,7 +32,7 @@ from numba import njit, uint64
 
 from .geometry import (INF, TWO_PI, arc_window_box, bottom_angle, cross, height_crossing_angle, pivot_release_angle,
                        plane_contact_angle, plane_contact_distance, rotate_point, sphere_contact_angle,
-                       sphere_contact_distance)
+                       sphere_contact_distance, window_angles)
 from .grid import _axis_range, _cell, columns_max, depth_below, level_of, search_cell, wrap_index
 from .motion import (C_BOTTOMS, C_CANDIDATES, C_CONTACT_EVENTS, C_EVENTS, C_FLOOR_ONLY, C_FROZEN_GUARD, C_GUARD,
                      C_HANG_ONE, C_HANG_TWO, C_MAX_EVENTS, C_OVERLAP, C_RANDOM_AXIS, C_REDROPS, C_RELEASES,
@@ -89,11 +89,13 @@ def _vel(mv, x, y, z):
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _disp(mv, step, x, y, z):
-    """``motion.displace`` (same arithmetic)."""
+def _disp(mv, step, cs, sn, x, y, z):
+    """``motion.displace`` (same arithmetic) with ``cs, sn = cos(step), sin(step)`` given: the
+    loop computes them once for its trial step. (Computed here, they were hoisted out of the
+    contact loop that rarely needs them, as loop-invariant, into every motion evaluation.)"""
     if mv[0] == 0.0:
         return x + step * mv[1], y + step * mv[2], z + step * mv[3]
-    return rotate_point(x, y, z, mv[4], mv[5], mv[6], mv[1], mv[2], mv[3], math.cos(step), math.sin(step))
+    return rotate_point(x, y, z, mv[4], mv[5], mv[6], mv[1], mv[2], mv[3], cs, sn)
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -275,6 +277,7 @@ def _run_spheres(k0, k1, seed, iparams, fparams, tpl_rad, tpl_cum, tpl_size_kind
     perx, pery = gi[0, 3] != 0, gi[0, 4] != 0
     lx, ly = gf[0, 6], gf[0, 7]
     cell = search_cell(gf)
+    cos_trial, sin_trial = math.cos(trial), math.sin(trial)
     nw = walls.shape[0]
     ntpl = tpl_cum.shape[0]
     kcap = ck_other.shape[0]
@@ -508,7 +511,7 @@ def _run_spheres(k0, k1, seed, iparams, fparams, tpl_rad, tpl_cum, tpl_size_kind
                             if r2 < -tol_rate:
                                 allowed = False
                                 break
-                            x, y, z = _disp(mv, step, px, py, pz)
+                            x, y, z = _disp(mv, step, cos_trial, sin_trial, px, py, pz)
                             if j >= 0:
                                 qx, qy, qz = fpos[j, 0] + ck_sx[kk], fpos[j, 1] + ck_sy[kk], fpos[j, 2]
                                 before = _gap_sphere(px, py, pz, qx, qy, qz, a, frad[j])
@@ -612,14 +615,14 @@ def _run_spheres(k0, k1, seed, iparams, fparams, tpl_rad, tpl_cum, tpl_size_kind
                         t1 = search if rax * (search - t0) <= cell else t0 + cell / rax
                         counters[C_WINDOWS] += 1
                         half = 0.5 * (t1 - t0)
-                        cm, sm = math.cos(t0 + half), math.sin(t0 + half)
+                        cm, sm, ch, sh = window_angles(t0, half)
                         arc = rr * half + a
                         ncand = 0
                         # every grid level with its own reach, the levels in order (as grid.gather's callers)
                         for lev in range(nlev):
                             nx, ny, nz, hoff, coff, x0, y0, z0, hx, hy, hz, rmax = _level(gi, gf, lev)
                             mx, my, mz, xlo, xhi, ylo, yhi, zlo, zhi = arc_window_box(
-                                ox, oy, oz, ux, uy, uz, par, q0, q1, q2, w0, w1, w2, rr, cm, sm, half, a + rmax)
+                                ox, oy, oz, ux, uy, uz, par, q0, q1, q2, w0, w1, w2, rr, cm, sm, ch, sh, half, a + rmax)
                             # grid.gather over the box, candidates processed in the same order
                             i0, i1, j0, j1, kz0, kz1 = _window_cells(col_top, xlo, xhi, ylo, yhi, zlo, zhi, nx, ny,
                                                                      nz, coff, x0, y0, z0, hx, hy, hz, perx, pery,
