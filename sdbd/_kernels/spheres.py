@@ -249,15 +249,15 @@ def run_spheres(k0, k1, seed, iparams, fparams, tpl_rad, tpl_cum, tpl_size_kind,
     """Deposit single-sphere bodies ``k0 .. k1-1`` (see the module docstring). Returns
     ``(status, k)`` like ``loop.run``. ``body_tpl`` / ``body_scale`` of length 0 are not
     written (one template / no size distribution)."""
+    # one allocation per buffer: the rows of one (n, 4096) block would lie a multiple of 4 KiB
+    # apart, so the same entry of every buffer would compete for one L1 cache set
     kcap = 4096
-    ints = np.empty((3, kcap), np.int64)
-    floats = np.empty((7, kcap))
-    ties = np.empty((64, 4))
-    saved = np.empty_like(counters)
     return _run_spheres(k0, k1, seed, iparams, fparams, tpl_rad, tpl_cum, tpl_size_kind, tpl_size_par, tpl_bound,
                         region, walls, gi, gf, head, nxt, col_top, fpos, frad, nfix, body_tpl, body_scale,
-                        contact_off, contact_other, counters, given_xy, guard_ids, ints[0], floats[0], floats[1],
-                        ints[1], ints[2], floats[2], floats[3], floats[4], floats[5], floats[6], ties, saved)
+                        contact_off, contact_other, counters, given_xy, guard_ids, np.empty(kcap, np.int64),
+                        np.empty(kcap), np.empty(kcap), np.empty(kcap, np.int64), np.empty(kcap, np.int64),
+                        np.empty(kcap), np.empty(kcap), np.empty(kcap), np.empty(kcap), np.empty(kcap),
+                        np.empty((64, 4)), np.empty_like(counters))
 
 
 # Compiled without the runtime's reference counting (``_nrt=False``; it allocates nothing, its
