@@ -160,6 +160,31 @@ def test_rotate_point_and_decompose(p, o, u, th):
     np.testing.assert_allclose(w, np.cross(u, perp), atol=1e-14 * (1 + np.linalg.norm(p - o)))
 
 
+@settings(max_examples=EX)
+@given(p=vec, o=vec, u=unit(), t0=st.one_of(st.just(0.0), st.floats(0.0, 6.0)),
+       half=st.floats(1e-6, 0.5 * math.pi), pad=st.floats(0.0, 2.0), dirs=st.integers(0, 2**32 - 1))
+def test_arc_window_box_holds_the_padded_arc(p, o, u, t0, half, pad, dirs):
+    """Every point within ``pad`` of the arc swept from ``t0`` to ``t0 + 2 half`` (explicit
+    rotations, dense in angle, random offsets of length ``pad``) lies in the window's box, and
+    ``window_angles`` is cos/sin of the midpoint and of the half-angle (exactly: the kernels'
+    windows must be the same whichever computes them)."""
+    cm, sm, ch, sh = G.window_angles(t0, half)
+    assert (cm, sm, ch, sh) == (math.cos(t0 + half), math.sin(t0 + half), math.cos(half), math.sin(half))
+    par, q0, q1, q2, w0, w1, w2 = G.decompose(*p, *o, *u)
+    rr = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2)
+    mx, my, mz, xlo, xhi, ylo, yhi, zlo, zhi = G.arc_window_box(*o, *u, par, q0, q1, q2, w0, w1, w2, rr, cm, sm, ch,
+                                                                sh, half, pad)
+    np.testing.assert_allclose([mx, my, mz], naive.rotate(p, o, u, t0 + half), atol=1e-12 * (1 + np.abs(p).max()))
+    arc = naive.rotate(p, o, u, np.linspace(t0, t0 + 2 * half, 201))
+    off = np.random.default_rng(dirs).normal(size=(201, 3))
+    off *= pad / np.maximum(np.linalg.norm(off, axis=1), 1e-300)[:, None]
+    tol = 1e-12 * (1 + np.abs(p).max() + np.abs(o).max() + pad)
+    for pts in (arc, arc + off, arc - off):
+        assert np.all(pts[:, 0] >= xlo - tol) and np.all(pts[:, 0] <= xhi + tol)
+        assert np.all(pts[:, 1] >= ylo - tol) and np.all(pts[:, 1] <= yhi + tol)
+        assert np.all(pts[:, 2] >= zlo - tol) and np.all(pts[:, 2] <= zhi + tol)
+
+
 # ------------------------------------------------------------- sphere contact (rotation)
 @st.composite
 def sphere_rotation_case(draw):
