@@ -149,6 +149,21 @@ def sphere_contact_angle(p, q, touch, O, u, theta_max):
     return first_crossing(sphere_gap_along(p, q, touch, O, u), theta_max, -1)
 
 
+def sphere_recontact_angle(p, q, O, u, theta_max):
+    """Twin of ``geometry.sphere_recontact_angle``: ``p`` touches ``q`` now (the touch distance
+    is ``|p - q|``, measured on the same rotation at angle 0); the first ``θ`` where the
+    distance falls below it again (from above: after the contact opened)."""
+    d0 = float(np.linalg.norm(rotate(p, O, u, 0.0) - q))
+    return first_crossing(lambda t: np.linalg.norm(rotate(p, O, u, t) - q, axis=-1) - d0, theta_max, -1)
+
+
+def plane_recontact_angle(p, m, O, u, theta_max):
+    """Twin of ``geometry.plane_recontact_angle``: ``p`` touches the plane of normal ``m`` now."""
+    m = np.asarray(m, float)
+    h0 = float(rotate(p, O, u, 0.0) @ m)
+    return first_crossing(lambda t: rotate(p, O, u, t) @ m - h0, theta_max, -1)
+
+
 def plane_gap_along(p, a, m, h, O, u):
     m = np.asarray(m, float)
     return lambda t: rotate(p, O, u, t) @ m - h - a

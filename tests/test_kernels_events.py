@@ -163,7 +163,7 @@ def test_rotation_contacts_find_the_first_contact(data):
     e = np.zeros(0, np.int64)
     status, t_k, ntie = EV.rotation_contacts(mv, lim, P, A, len(A), -1, -1, e, e, np.zeros(0), np.zeros(0), e, 0,
                                              bed.gi, bed.gf, bed.head, bed.nxt, bed.fpos, bed.frad, bed.walls,
-                                             cand_idx, cand_sx, cand_sy, ti, tj, tsx, tsy, tt, 1e-7, 1e-9, counters)
+                                             cand_idx, cand_sx, cand_sy, ti, tj, tsx, tsy, tt, 1e-9, counters)
     assert status == 0
     t_n, who = _naive_rotation_contact(bed, P, A, mv, lim)
     if math.isinf(t_n):

@@ -240,6 +240,60 @@ def test_sphere_contact_angle_long_arc_and_exit_root():
     assert abs(g(tk)) < 1e-12 and g(tk - 1e-4) > 0 > g(tk + 1e-4)
 
 
+@settings(max_examples=EX)
+@given(q=vec, n=unit(), touch=st.floats(0.2, 2.0), o=vec, u=unit(), tm=theta_max)
+def test_sphere_recontact_angle(q, n, touch, o, u, tm):
+    """A sphere touching ``q`` now: the kernel's re-closing angle against a dense scan of the
+    distance along explicit rotations, when the rotation opens the contact; ``inf`` when it
+    closes it."""
+    p = q + touch * n
+    tk = G.sphere_recontact_angle(*p, *q, *o, *u, tm)
+    g = lambda t: np.linalg.norm(naive.rotate(p, o, u, t) - q, axis=-1) - touch  # noqa: E731
+    rate = (g(1e-6) - g(-1e-6)) / 2e-6
+    r = float(np.linalg.norm(np.cross(u, p - o)))
+    if rate < -1e-6 * max(r, 1e-3):
+        assert math.isinf(tk)  # closing at first order: not a re-closing
+        return
+    assume(rate > 1e-6 * max(r, 1e-3))
+    tn = naive.sphere_recontact_angle(p, q, o, u, tm)
+    check_root(tk, tn, g, tm, tol=1e-9 * max(1.0, r), slope_min=1e-3 * max(r, 1e-3))
+
+
+def test_sphere_recontact_angle_tiny_opening_rate():
+    """The case of the mixture bed (seed 20) that overlapped by 4 % of a radius: the rotation
+    opens a current contact at a tiny first-order rate and closes it 2ε later, strongly at
+    second order (the axis passes between the two centres). With the gap at -2e-15 by
+    round-off, the full equation has no entering root at all (``sphere_contact_angle`` gives
+    inf and the rotation went through the sphere); the re-closing angle is 2ε regardless."""
+    o, u = np.zeros(3), np.array([0.0, 0.0, 1.0])
+    for eps in (1e-9, 1e-7, 1e-4, 0.1):
+        p = np.array([0.4 * math.cos(-eps), 0.4 * math.sin(-eps), 0.3])  # angle -ε about the axis
+        q = np.array([-0.6, 0.0, 0.1])  # angle π: the axis passes between them
+        touch = float(np.linalg.norm(p - q))
+        tk = G.sphere_recontact_angle(*p, *q, *o, *u, 1.0)
+        assert abs(tk - 2 * eps) <= 1e-9 * eps, (eps, tk)
+        if eps <= 1e-7:
+            inside = touch * (1 + 2e-15)
+            assert math.isinf(G.sphere_contact_angle(*p, *q, inside, *o, *u, 1.0))
+        # the other sense of rotation closes the contact at once: no re-closing
+        assert math.isinf(G.sphere_recontact_angle(*p, *q, *o, *(-u), 1.0))
+
+
+@settings(max_examples=EX)
+@given(p=vec, m=unit(), o=vec, u=unit(), tm=theta_max)
+def test_plane_recontact_angle(p, m, o, u, tm):
+    tk = G.plane_recontact_angle(*p, *m, *o, *u, tm)
+    g = lambda t: naive.rotate(p, o, u, t) @ m - float(p @ m)  # noqa: E731
+    rate = (g(1e-6) - g(-1e-6)) / 2e-6
+    r = float(np.linalg.norm(np.cross(u, p - o)))
+    if rate < -1e-6 * max(r, 1e-3):
+        assert math.isinf(tk)
+        return
+    assume(rate > 1e-6 * max(r, 1e-3))
+    tn = naive.plane_recontact_angle(p, m, o, u, tm)
+    check_root(tk, tn, g, tm, tol=1e-9 * max(1.0, r), slope_min=1e-3 * max(r, 1e-3))
+
+
 # ------------------------------------------------------------------ plane contact angle
 @st.composite
 def plane_rotation_case(draw):

@@ -13,7 +13,8 @@ import numpy as np
 from numba import njit
 
 from .geometry import (INF, TWO_PI, arc_window_box, bottom_angle, decompose, direction_release_angle, height_crossing_angle,
-                       pivot_release_angle, plane_contact_angle, plane_contact_distance, sphere_contact_angle,
+                       pivot_release_angle, plane_contact_angle, plane_contact_distance, plane_recontact_angle,
+                       sphere_contact_angle, sphere_recontact_angle,
                        sphere_contact_distance, wall_release_angle_about, window_angles)
 from .grid import depth_below, gather, search_cell
 from .motion import C_CANDIDATES, C_WINDOWS, pivot_position
@@ -123,13 +124,15 @@ def _consider(t, i, j, sx, sy, best, tie_eps, tie_i, tie_j, tie_sx, tie_sy, tie_
 @njit(cache=True, nogil=True, error_model="numpy")
 def rotation_contacts(mv, lim, P, A, m, kept1, kept2, ck_sphere, ck_other, ck_sx, ck_sy, ck_group, nk,
                       gi, gf, head, nxt, fpos, frad, walls, cand_idx, cand_sx, cand_sy,
-                      tie_i, tie_j, tie_sx, tie_sy, tie_t, theta_eps, tie_eps, counters):
+                      tie_i, tie_j, tie_sx, tie_sy, tie_t, tie_eps, counters):
     """Earliest new contact of the rotation ``mv`` within ``[0, lim]``.
 
     Returns ``(status, angle, ntie)``: ``angle = inf`` when no contact comes before ``lim``;
     the contacts reached at that angle (ties included) are in ``tie_*``. Contacts already
-    touching but not kept are opening: their roots closer than ``theta_eps`` are the one they
-    are leaving, not a new contact.
+    touching but not kept are opening (the selection allowed the motion): for them the event
+    is the angle at which the rotation closes them again, computed with the contact taken as
+    exact (:func:`geometry.sphere_recontact_angle`, :func:`geometry.plane_recontact_angle`),
+    not left to the round-off of the current gap.
     """
     ux, uy, uz = mv[1], mv[2], mv[3]
     ox, oy, oz = mv[4], mv[5], mv[6]
@@ -142,10 +145,13 @@ def rotation_contacts(mv, lim, P, A, m, kept1, kept2, ck_sphere, ck_other, ck_sx
             k = _contact_index(i, j, 0.0, 0.0, ck_sphere, ck_other, ck_sx, ck_sy, nk)
             if k >= 0 and (ck_group[k] == kept1 or ck_group[k] == kept2):
                 continue
-            t = plane_contact_angle(P[i, 0], P[i, 1], P[i, 2], A[i], walls[w, 0], walls[w, 1], walls[w, 2],
-                                    walls[w, 3], ox, oy, oz, ux, uy, uz, search)
-            if k >= 0 and t < theta_eps:
-                continue
+            if k >= 0:
+                # a current contact: when the rotation closes it again (see sphere_recontact_angle)
+                t = plane_recontact_angle(P[i, 0], P[i, 1], P[i, 2], walls[w, 0], walls[w, 1], walls[w, 2],
+                                          ox, oy, oz, ux, uy, uz, search)
+            else:
+                t = plane_contact_angle(P[i, 0], P[i, 1], P[i, 2], A[i], walls[w, 0], walls[w, 1], walls[w, 2],
+                                        walls[w, 3], ox, oy, oz, ux, uy, uz, search)
             best, ntie = _consider(t, i, j, 0.0, 0.0, best, tie_eps, tie_i, tie_j, tie_sx, tie_sy, tie_t, ntie)
     if best < search:
         search = best
@@ -188,10 +194,14 @@ def rotation_contacts(mv, lim, P, A, m, kept1, kept2, ck_sphere, ck_other, ck_sx
                 k = _contact_index(i, j, sx, sy, ck_sphere, ck_other, ck_sx, ck_sy, nk)
                 if k >= 0 and (ck_group[k] == kept1 or ck_group[k] == kept2):
                     continue
-                t = sphere_contact_angle(P[i, 0], P[i, 1], P[i, 2], fpos[j, 0] + sx, fpos[j, 1] + sy, fpos[j, 2],
-                                         A[i] + frad[j], ox, oy, oz, ux, uy, uz, search)
-                if k >= 0 and t < theta_eps:
-                    continue
+                if k >= 0:
+                    # a current contact (touching now, to the touch tolerance): the root at θ = 0
+                    # is factored out instead of being decided by the round-off of the gap
+                    t = sphere_recontact_angle(P[i, 0], P[i, 1], P[i, 2], fpos[j, 0] + sx, fpos[j, 1] + sy,
+                                               fpos[j, 2], ox, oy, oz, ux, uy, uz, search)
+                else:
+                    t = sphere_contact_angle(P[i, 0], P[i, 1], P[i, 2], fpos[j, 0] + sx, fpos[j, 1] + sy, fpos[j, 2],
+                                             A[i] + frad[j], ox, oy, oz, ux, uy, uz, search)
                 best, ntie = _consider(t, i, j, sx, sy, best, tie_eps, tie_i, tie_j, tie_sx, tie_sy, tie_t, ntie)
         if best < search:
             search = best

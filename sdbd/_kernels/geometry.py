@@ -141,6 +141,51 @@ def sphere_contact_angle(px, py, pz, qx, qy, qz, touch, ox, oy, oz, ux, uy, uz, 
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
+def sphere_recontact_angle(px, py, pz, qx, qy, qz, ox, oy, oz, ux, uy, uz, theta_max):
+    """For a sphere centred at ``p`` that touches a fixed sphere centred at ``q`` now (a current
+    contact) and rotates about axis ``u`` through ``O``: the angle at which it closes that
+    contact again after opening it; ``inf`` if it does not within ``theta_max`` or if the
+    rotation does not open it to first order.
+
+    With the contact taken as exact (``C = A`` in :func:`sphere_contact_angle`'s notation),
+    ``|p(θ) - q|² - touch² = A (1 - cos θ) - B sin θ = 2 sin(θ/2) (A sin(θ/2) - B cos(θ/2))``:
+    the root ``θ = 0`` (the contact itself) factors out, and the contact opens (``B < 0``)
+    and closes again at ``θ = 2 atan2(-B, -A)``. Solving the full equation instead decides
+    this by the round-off of the current gap: a contact that opens at a tiny first-order rate
+    and closes again a fraction of a microradian later (strongly at second order) has no
+    entering root at all when the gap starts at -1e-15, and the rotation runs through it.
+    """
+    pa, p0, p1, p2, _, _, _ = decompose(px, py, pz, ox, oy, oz, ux, uy, uz)
+    qa, q0, q1, q2, _, _, _ = decompose(qx, qy, qz, ox, oy, oz, ux, uy, uz)
+    c0, c1, c2 = cross(p0, p1, p2, q0, q1, q2)
+    A = 2.0 * (p0 * q0 + p1 * q1 + p2 * q2)
+    B = 2.0 * (ux * c0 + uy * c1 + uz * c2)
+    if not B < 0.0:
+        return INF
+    th = 2.0 * math.atan2(-B, -A)
+    if th <= theta_max:
+        return th
+    return INF
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def plane_recontact_angle(px, py, pz, mx, my, mz, ox, oy, oz, ux, uy, uz, theta_max):
+    """:func:`sphere_recontact_angle` for a sphere touching the plane of unit normal ``m`` now:
+    with the gap ``m·p(θ) - h - a`` zero at ``θ = 0`` it is
+    ``-2 sin(θ/2) (m·q sin(θ/2) - m·w cos(θ/2))``; the contact opens when ``m·w > 0`` and
+    closes again at ``θ = 2 atan2(m·w, m·q)``."""
+    par, q0, q1, q2, w0, w1, w2 = decompose(px, py, pz, ox, oy, oz, ux, uy, uz)
+    mq = mx * q0 + my * q1 + mz * q2
+    mw = mx * w0 + my * w1 + mz * w2
+    if not mw > 0.0:
+        return INF
+    th = 2.0 * math.atan2(mw, mq)
+    if th <= theta_max:
+        return th
+    return INF
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
 def plane_contact_angle(px, py, pz, a, mx, my, mz, h, ox, oy, oz, ux, uy, uz, theta_max):
     """Angle at which a sphere (centre ``p``, radius ``a``) rotating about ``u`` through ``O``
     first touches the plane ``m·x = h`` from its positive side; ``inf`` if not within

@@ -241,7 +241,7 @@ def run(k0, k1, seed, iparams, fparams, tpl_pts, tpl_rad, tpl_off, tpl_cum, tpl_
                                                            ck_other, ck_sx,
                                                            ck_sy, ck_group, nk, gi, gf, head, nxt, fpos, frad,
                                                            walls, cand_idx, cand_sx, cand_sy, tie_i, tie_j, tie_sx,
-                                                           tie_sy, tie_t, theta_eps, tie_eps / mv[7], counters)
+                                                           tie_sy, tie_t, tie_eps / mv[7], counters)
                     if status != 0:
                         counters[:] = saved
                         return ST_CAND_FULL, k

@@ -32,7 +32,7 @@ from numba import njit, uint64
 
 from .geometry import (INF, TWO_PI, arc_window_box, bottom_angle, cross, height_crossing_angle, pivot_release_angle,
                        plane_contact_angle, plane_contact_distance, rotate_point, sphere_contact_angle,
-                       sphere_contact_distance, window_angles)
+                       plane_recontact_angle, sphere_contact_distance, sphere_recontact_angle, window_angles)
 from .grid import _axis_range, _cell, columns_max, depth_below, level_of, search_cell, wrap_index
 from .motion import (C_BOTTOMS, C_CANDIDATES, C_CONTACT_EVENTS, C_EVENTS, C_FLOOR_ONLY, C_FROZEN_GUARD, C_GUARD,
                      C_HANG_ONE, C_HANG_TWO, C_MAX_EVENTS, C_OVERLAP, C_RANDOM_AXIS, C_REDROPS, C_RELEASES,
@@ -593,10 +593,12 @@ def _run_spheres(k0, k1, seed, iparams, fparams, tpl_rad, tpl_cum, tpl_size_kind
                                 break
                         if kf >= 0 and (ck_group[kf] == g1 or ck_group[kf] == g2):
                             continue
-                        tt = plane_contact_angle(px, py, pz, a, walls[w, 0], walls[w, 1], walls[w, 2], walls[w, 3],
-                                                 ox, oy, oz, ux, uy, uz, search)
-                        if kf >= 0 and tt < theta_eps:
-                            continue
+                        if kf >= 0:
+                            tt = plane_recontact_angle(px, py, pz, walls[w, 0], walls[w, 1], walls[w, 2],
+                                                       ox, oy, oz, ux, uy, uz, search)
+                        else:
+                            tt = plane_contact_angle(px, py, pz, a, walls[w, 0], walls[w, 1], walls[w, 2],
+                                                     walls[w, 3], ox, oy, oz, ux, uy, uz, search)
                         if tt <= best + teps:
                             best, ntie = _consider(tt, j, 0.0, 0.0, best, teps, ties, ntie)
                     if best < search:
@@ -658,12 +660,15 @@ def _run_spheres(k0, k1, seed, iparams, fparams, tpl_rad, tpl_cum, tpl_size_kind
                                                             kf = kk
                                                             break
                                                     if not (kf >= 0 and (ck_group[kf] == g1 or ck_group[kf] == g2)):
-                                                        tt = sphere_contact_angle(px, py, pz, fx, fy, fz, a + bj,
-                                                                                  ox, oy, oz, ux, uy, uz, search)
-                                                        if not (kf >= 0 and tt < theta_eps):
-                                                            if tt <= best + teps:
-                                                                best, ntie = _consider(tt, j, shx, shy, best, teps, ties,
-                                                                                       ntie)
+                                                        if kf >= 0:
+                                                            tt = sphere_recontact_angle(px, py, pz, fx, fy, fz, ox, oy,
+                                                                                        oz, ux, uy, uz, search)
+                                                        else:
+                                                            tt = sphere_contact_angle(px, py, pz, fx, fy, fz, a + bj,
+                                                                                      ox, oy, oz, ux, uy, uz, search)
+                                                        if tt <= best + teps:
+                                                            best, ntie = _consider(tt, j, shx, shy, best, teps, ties,
+                                                                                   ntie)
                                             j = nxt[j]
                         counters[C_CANDIDATES] += ncand
                         if best < search:
