@@ -147,6 +147,93 @@ def test_first_upcrossing_py_func_agrees():
         assert (math.isinf(x) and math.isinf(y)) or abs(x - y) <= 1e-15 * (1 + abs(x))
 
 
+ATAN2_ULP = 3  # measured maximum over 1.2e7 random pairs of 40 decades (2-3 ulp)
+wide = st.floats(-1e30, 1e30, allow_nan=False, allow_infinity=False)
+
+
+def _atan2_close(y, x):
+    got, ref = G.atan2(y, x), math.atan2(y, x)
+    assert abs(got - ref) <= ATAN2_ULP * math.ulp(ref), (y, x, got, ref)
+    assert math.copysign(1.0, got) == math.copysign(1.0, ref), (y, x, got, ref)
+
+
+@settings(max_examples=EX)
+@given(y=wide, x=wide)
+@example(y=0.0, x=-0.0)  # signed zeros as IEEE: atan2(±0, -0) = ±π, atan2(±0, +0) = ±0
+@example(y=-0.0, x=-0.0)
+@example(y=-0.0, x=1.0)
+@example(y=1.0, x=0.0)
+@example(y=1e-300, x=-1.0)
+@example(y=math.sqrt(2.0) - 1.0, x=1.0)  # the π/8 reduction boundary
+def test_atan2_matches_libm(y, x):
+    _atan2_close(y, x)
+
+
+def test_atan2_matches_libm_dense():
+    """Every octant and both reductions, magnitudes over 40 decades, and the edge of each
+    reduction, against libm to ``ATAN2_ULP``; fails if a polynomial coefficient or a reduction
+    constant is wrong (an error of 1e-15 in either is ~5 ulp here)."""
+    rng = np.random.default_rng(7)
+    mag = np.exp(rng.uniform(-46, 46, size=(4000, 2)))
+    sign = rng.choice([-1.0, 1.0], size=(4000, 2))
+    pairs = list(mag * sign) + list(rng.normal(size=(4000, 2)))
+    t8 = math.sqrt(2.0) - 1.0
+    for k in range(-50, 51):
+        r = t8 * (1 + k * 1e-15)
+        pairs += [(r, 1.0), (1.0, r), (-r, -1.0), (1.0, 1.0 + k * 1e-15)]
+    for y, x in pairs:
+        _atan2_close(float(y), float(x))
+
+
+def test_atan2_agrees_without_jit():
+    f = naive.pyfunc(G.atan2)
+    rng = np.random.default_rng(3)
+    for y, x in rng.normal(size=(500, 2)):
+        assert G.atan2(y, x) == f(y, x)
+
+
+SINCOS_ULP = 2  # measured maximum: 1 ulp for |x| <= 7 (the angles of a run), 2 up to 1e5
+
+
+def _sincos_close(x):
+    sn, cs = G.sincos(x)
+    for got, ref in ((sn, math.sin(x)), (cs, math.cos(x))):
+        assert abs(got - ref) <= SINCOS_ULP * math.ulp(ref), (x, got, ref)
+
+
+@settings(max_examples=EX)
+@given(x=st.one_of(st.floats(-7.0, 7.0), st.floats(-1e5, 1e5), st.floats(-1e-3, 1e-3)))
+@example(x=0.0)
+@example(x=-0.0)
+@example(x=math.pi / 4)  # the edge of the polynomials' interval
+@example(x=math.pi / 2)  # a zero of cos: the three-part reduction keeps its relative accuracy
+@example(x=1e5)
+def test_sincos_matches_libm(x):
+    _sincos_close(x)
+
+
+def test_sincos_matches_libm_dense():
+    """Every quadrant, multiples of π/4 and π/2 and their neighbours, and beyond the range
+    (libm itself); fails if a coefficient or a part of π/2 is off by one unit in its last
+    place of 1e-15 relative."""
+    rng = np.random.default_rng(11)
+    k = np.arange(-40, 41)
+    xs = list(rng.uniform(-7, 7, 20000)) + list(rng.uniform(-1e5, 1e5, 4000))
+    for base in (k * math.pi / 2, k * math.pi / 4):
+        xs += list(base) + list(np.nextafter(base, np.inf)) + list(np.nextafter(base, -np.inf))
+    for x in xs:
+        _sincos_close(float(x))
+    for x in (1e5 * (1 + 1e-15), -3e7, 1e300):
+        assert G.sincos(x) == (math.sin(x), math.cos(x))
+    assert all(math.isnan(v) for v in G.sincos(math.nan)) and all(math.isnan(v) for v in G.sincos(math.inf))
+
+
+def test_sincos_agrees_without_jit():
+    f = naive.pyfunc(G.sincos)
+    for x in np.random.default_rng(5).uniform(-8, 8, 500):
+        assert G.sincos(x) == f(x)
+
+
 # ----------------------------------------------------------------- rotation primitives
 @settings(max_examples=100)
 @given(p=vec, o=vec, u=unit(), th=st.floats(-7, 7))
@@ -166,10 +253,11 @@ def test_rotate_point_and_decompose(p, o, u, th):
 def test_arc_window_box_holds_the_padded_arc(p, o, u, t0, half, pad, dirs):
     """Every point within ``pad`` of the arc swept from ``t0`` to ``t0 + 2 half`` (explicit
     rotations, dense in angle, random offsets of length ``pad``) lies in the window's box, and
-    ``window_angles`` is cos/sin of the midpoint and of the half-angle (exactly: the kernels'
-    windows must be the same whichever computes them)."""
+    ``window_angles`` is :func:`sincos` of the midpoint and of the half-angle (exactly: the
+    kernels' windows must be the same whichever computes them)."""
     cm, sm, ch, sh = G.window_angles(t0, half)
-    assert (cm, sm, ch, sh) == (math.cos(t0 + half), math.sin(t0 + half), math.cos(half), math.sin(half))
+    (s_m, c_m), (s_h, c_h) = G.sincos(t0 + half), G.sincos(half)
+    assert (cm, sm, ch, sh) == (c_m, s_m, c_h, s_h)
     par, q0, q1, q2, w0, w1, w2 = G.decompose(*p, *o, *u)
     rr = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2)
     mx, my, mz, xlo, xhi, ylo, yhi, zlo, zhi = G.arc_window_box(*o, *u, par, q0, q1, q2, w0, w1, w2, rr, cm, sm, ch,

@@ -18,6 +18,102 @@ TWO_PI = 2.0 * math.pi
 INF = math.inf
 
 
+#: minimax coefficients of ``(atan(u) - u) / u³`` as a polynomial in ``z = u²`` on
+#: ``0 <= z <= tan²(π/8)`` (Remez exchange in 40-digit arithmetic on the relative error of
+#: ``atan``; approximation error 3.5e-17, a third of an ulp, before rounding)
+_ATAN_P = (-0.3333333333333015, 0.19999999999088958, -0.14285714195261662, 0.11111106653603098,
+           -0.0909078241284395, 0.07690068305680631, -0.06641121231628062, 0.056925391671597776,
+           -0.043590956524437834, 0.021259847946894866)
+_TAN_PI_8 = math.sqrt(2.0) - 1.0
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def atan2(y, x):
+    """``math.atan2`` for finite arguments, to within 3 ulp of the result (tested against libm).
+
+    Why not libm: ``atan2`` is called once per candidate contact of every rotation (~19 times per
+    sphere of a bed) and libm's is an opaque call of ~80 cycles, a tenth of a sphere run. This
+    one inlines into the caller: one division and a degree-9 polynomial, with selects instead
+    of branches. The argument is reduced to ``|u| <= tan(π/8)`` by the octant symmetries and
+    ``atan t = π/4 + atan((t - 1)/(t + 1))``. Signed zeros follow IEEE (``atan2(±0, -0) = ±π``);
+    two infinite arguments give nan.
+    """
+    ax = abs(x)
+    ay = abs(y)
+    swap = ay > ax
+    num = ax if swap else ay
+    den = ay if swap else ax
+    big = num > _TAN_PI_8 * den
+    n2 = num - den if big else num
+    d2 = num + den if big else den
+    u = n2 / d2 if d2 != 0.0 else 0.0
+    z = u * u
+    # Estrin's scheme: a dependency chain of 5 multiply-adds instead of Horner's 10
+    z2 = z * z
+    z4 = z2 * z2
+    c = _ATAN_P
+    p01 = (c[0] + c[1] * z) + (c[2] + c[3] * z) * z2
+    p23 = (c[4] + c[5] * z) + (c[6] + c[7] * z) * z2
+    p = p01 + (p23 + (c[8] + c[9] * z) * z4) * z4
+    r = u + u * (z * p)
+    if big:
+        r = 0.25 * math.pi + r
+    if swap:
+        r = 0.5 * math.pi - r
+    if math.copysign(1.0, x) < 0.0:
+        r = math.pi - r
+    return math.copysign(r, y)
+
+
+#: minimax coefficients (Remez, 40 digits, relative error) on ``|r| <= π/4`` of
+#: ``(sin r - r) / r³`` and ``(cos r - 1 + r²/2) / r⁴`` as polynomials in ``z = r²``
+#: (approximation errors 3.6e-18 and 5.6e-20 before rounding)
+_SIN_P = (-0.1666666666666663, 0.008333333333322118, -0.00019841269829589544, 2.7557313621387717e-06,
+          -2.5050747763152074e-08, 1.5896230173878751e-10)
+_COS_P = (0.041666666666666595, -0.0013888888888873056, 2.480158728885172e-05, -2.7557314179301685e-07,
+          2.0875700842635763e-09, -1.1358536555064266e-11)
+#: π/2 in three parts (Cody and Waite), the first two of 33 significant bits: ``k·_PIO2_1`` and
+#: ``k·_PIO2_2`` are exact for the ``|k| < 2^20`` of :func:`sincos`'s range
+_PIO2_1, _PIO2_2, _PIO2_3 = 1.5707963267341256, 6.077100506303966e-11, 2.0222662487959506e-21
+_SINCOS_MAX = 1.0e5
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def sincos(x):
+    """``(sin x, cos x)``, each within 2 ulp of libm's (tested); libm beyond ``|x| = 1e5``.
+
+    For the same reason as :func:`atan2`: the rotation windows and every rotation event need a
+    cosine and a sine (~6 per sphere of a bed), and this inlines. ``x`` is reduced to
+    ``|r| <= π/4`` by the nearest multiple ``k`` of π/2, then the quadrant ``k mod 4`` picks
+    and signs the two polynomials.
+    """
+    if not abs(x) <= _SINCOS_MAX:
+        if not math.isfinite(x):
+            return math.nan, math.nan  # as libm, without the ValueError of plain Python's math
+        return math.sin(x), math.cos(x)
+    k = math.floor(x * (2.0 / math.pi) + 0.5)
+    r = ((x - k * _PIO2_1) - k * _PIO2_2) - k * _PIO2_3
+    z = r * r
+    z2 = z * z
+    a = _SIN_P
+    ps = (a[0] + a[1] * z) + (a[2] + a[3] * z) * z2 + (a[4] + a[5] * z) * (z2 * z2)
+    sn = r + r * (z * ps)
+    b = _COS_P
+    pc = (b[0] + b[1] * z) + (b[2] + b[3] * z) * z2 + (b[4] + b[5] * z) * (z2 * z2)
+    hz = 0.5 * z
+    w = 1.0 - hz
+    # 1 - z/2 rounds; its rounding error, ((1 - w) - hz), is added back with the small terms
+    cs = w + (((1.0 - w) - hz) + z2 * pc)
+    q = int(k) & 3
+    if q == 0:
+        return sn, cs
+    if q == 1:
+        return cs, -sn
+    if q == 2:
+        return -sn, -cs
+    return -cs, sn
+
+
 @njit(cache=True, nogil=True, error_model="numpy")
 def first_upcrossing(a, b, c, theta_max):
     """Smallest ``θ`` in ``(0, theta_max]`` at which ``a cos θ + b sin θ + c`` crosses zero
@@ -27,14 +123,14 @@ def first_upcrossing(a, b, c, theta_max):
     roots are ``θ = φ ± α`` with ``α = arccos(-c / R)``; the upward crossing is ``φ - α``.
     With ``s = sqrt(R² - c²) = R sin α`` and ``-c = R cos α`` the difference is one angle,
     ``φ - α = atan2(-b c - a s, -a c + b s)`` (the angle-difference formulas, times ``R²``):
-    one ``atan2`` and no ``hypot``, with the same absolute accuracy as the difference of the
-    two angles. At tangency (``c² = R²``) the function only touches zero: no crossing.
+    one ``atan2`` (:func:`atan2`) and no ``hypot``, with the same absolute accuracy as the
+    difference of the two angles. At tangency (``c² = R²``) the function only touches zero: no crossing.
     """
     r2 = a * a + b * b
     if not (r2 > c * c):
         return INF
     s = math.sqrt(r2 - c * c)
-    th = math.atan2(-b * c - a * s, b * s - a * c)
+    th = atan2(-b * c - a * s, b * s - a * c)
     if th < 0.0:
         th += TWO_PI
     if th >= TWO_PI:
@@ -78,10 +174,11 @@ def window_angles(t0, half):
     """``(cos θm, sin θm, cos half, sin half)`` of the search window ``[t0, t0 + 2 half]`` with
     midpoint ``θm = t0 + half``. The first window (``t0 = 0``) has ``θm = half``: one ``sincos``
     instead of two, for most windows."""
-    ch, sh = math.cos(half), math.sin(half)
+    sh, ch = sincos(half)
     if t0 == 0.0:
         return ch, sh, ch, sh
-    return math.cos(t0 + half), math.sin(t0 + half), ch, sh
+    sm, cm = sincos(t0 + half)
+    return cm, sm, ch, sh
 
 
 @njit(cache=True, nogil=True, inline="always", error_model="numpy")
@@ -162,7 +259,7 @@ def sphere_recontact_angle(px, py, pz, qx, qy, qz, ox, oy, oz, ux, uy, uz, theta
     B = 2.0 * (ux * c0 + uy * c1 + uz * c2)
     if not B < 0.0:
         return INF
-    th = 2.0 * math.atan2(-B, -A)
+    th = 2.0 * atan2(-B, -A)
     if th <= theta_max:
         return th
     return INF
@@ -179,7 +276,7 @@ def plane_recontact_angle(px, py, pz, mx, my, mz, ox, oy, oz, ux, uy, uz, theta_
     mw = mx * w0 + my * w1 + mz * w2
     if not mw > 0.0:
         return INF
-    th = 2.0 * math.atan2(mw, mq)
+    th = 2.0 * atan2(mw, mq)
     if th <= theta_max:
         return th
     return INF

@@ -31,7 +31,7 @@ import numpy as np
 from numba import njit
 
 from . import rng
-from .geometry import cross, rotate_point
+from .geometry import cross, rotate_point, sincos
 
 # counters (indices into the int64 counter array)
 C_EVENTS = 0
@@ -97,7 +97,8 @@ def displace(mv, step, x, y, z):
     """Position of ``x`` after the motion by ``step`` (radians, or length for translations)."""
     if mv[0] == 0.0:
         return x + step * mv[1], y + step * mv[2], z + step * mv[3]
-    return rotate_point(x, y, z, mv[4], mv[5], mv[6], mv[1], mv[2], mv[3], math.cos(step), math.sin(step))
+    sn, cs = sincos(step)
+    return rotate_point(x, y, z, mv[4], mv[5], mv[6], mv[1], mv[2], mv[3], cs, sn)
 
 
 @njit(cache=True, nogil=True, inline="always", error_model="numpy")
@@ -162,7 +163,7 @@ def build_motion(kind, g1, g2, g_other, g_sx, g_sy, fpos, walls, c, P, A, m, tol
     drawn = 0.0
     if kind == 1:
         ux, uy, uz = -dy, dx, 0.0  # e_z × (c - s)
-        n = math.hypot(ux, uy)
+        n = math.sqrt(ux * ux + uy * uy)
         dn = math.sqrt(dx * dx + dy * dy + dz * dz)
         if n <= tol * dn:
             if dz <= 0.0:

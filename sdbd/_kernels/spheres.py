@@ -32,7 +32,8 @@ from numba import njit, uint64
 
 from .geometry import (INF, TWO_PI, arc_window_box, bottom_angle, cross, height_crossing_angle, pivot_release_angle,
                        plane_contact_angle, plane_contact_distance, rotate_point, sphere_contact_angle,
-                       plane_recontact_angle, sphere_contact_distance, sphere_recontact_angle, window_angles)
+                       plane_recontact_angle, sincos, sphere_contact_distance, sphere_recontact_angle,
+                       window_angles)
 from .grid import _axis_range, _cell, columns_max, depth_below, level_of, search_cell, wrap_index
 from .motion import (C_BOTTOMS, C_CANDIDATES, C_CONTACT_EVENTS, C_EVENTS, C_FLOOR_ONLY, C_FROZEN_GUARD, C_GUARD,
                      C_HANG_ONE, C_HANG_TWO, C_MAX_EVENTS, C_OVERLAP, C_RANDOM_AXIS, C_REDROPS, C_RELEASES,
@@ -98,14 +99,22 @@ def _disp(mv, step, cs, sn, x, y, z):
     return rotate_point(x, y, z, mv[4], mv[5], mv[6], mv[1], mv[2], mv[3], cs, sn)
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
-def _rates_sphere(mv, px, py, pz, fx, fy, fz, sx, sy, bscale, vx, vy, vz, ax, ay, az):
-    """``motion.contact_rates`` for a fixed-sphere contact (same arithmetic); ``v``, ``a`` are
-    ``_vel(mv, p)``, the same for every contact of a one-sphere body."""
-    scale = mv[7] if mv[0] != 0.0 else bscale
+@njit(cache=True, nogil=True, inline="always", error_model="numpy")
+def _contact_normal(px, py, pz, fx, fy, fz, sx, sy):
+    """Unit normal from a contact sphere (centre ``f`` shifted by ``(sx, sy)``) to ``p``, and the
+    distance: the part of ``motion.contact_rates`` that does not depend on the motion (same
+    arithmetic), computed once per contact and event instead of once per motion tried."""
     nx, ny, nz = px - fx - sx, py - fy - sy, pz - fz
     d = math.sqrt(nx * nx + ny * ny + nz * nz)
-    nx, ny, nz = nx / d, ny / d, nz / d
+    return nx / d, ny / d, nz / d, d
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _rates_sphere(mv, nx, ny, nz, d, bscale, vx, vy, vz, ax, ay, az):
+    """``motion.contact_rates`` for a fixed-sphere contact of normal ``n`` at distance ``d``
+    (:func:`_contact_normal`; same arithmetic); ``v``, ``a`` are ``_vel(mv, p)``, the same for
+    every contact of a one-sphere body."""
+    scale = mv[7] if mv[0] != 0.0 else bscale
     g1 = nx * vx + ny * vy + nz * vz
     g2 = (vx * vx + vy * vy + vz * vz - g1 * g1) / d + nx * ax + ny * ay + nz * az
     return g1, g2 * scale
@@ -135,7 +144,7 @@ def _build(kind, sx, sy, sz, tx, ty, tz, cx, cy, cz, px, py, pz, a, tol, s):
     drawn = 0.0
     if kind == 1:
         ux, uy, uz = -dy, dx, 0.0
-        n = math.hypot(ux, uy)
+        n = math.sqrt(ux * ux + uy * uy)
         dn = math.sqrt(dx * dx + dy * dy + dz * dz)
         if n <= tol * dn:
             if dz <= 0.0:
@@ -257,7 +266,8 @@ def run_spheres(k0, k1, seed, iparams, fparams, tpl_rad, tpl_cum, tpl_size_kind,
                         contact_off, contact_other, counters, given_xy, guard_ids, np.empty(kcap, np.int64),
                         np.empty(kcap), np.empty(kcap), np.empty(kcap, np.int64), np.empty(kcap, np.int64),
                         np.empty(kcap), np.empty(kcap), np.empty(kcap), np.empty(kcap), np.empty(kcap),
-                        np.empty((64, 4)), np.empty_like(counters))
+                        np.empty((64, 4)), np.empty_like(counters), np.empty(kcap), np.empty(kcap), np.empty(kcap),
+                        np.empty(kcap))
 
 
 # Compiled without the runtime's reference counting (``_nrt=False``; it allocates nothing, its
@@ -267,9 +277,10 @@ def run_spheres(k0, k1, seed, iparams, fparams, tpl_rad, tpl_cum, tpl_size_kind,
 def _run_spheres(k0, k1, seed, iparams, fparams, tpl_rad, tpl_cum, tpl_size_kind, tpl_size_par, tpl_bound,
                  region, walls, gi, gf, head, nxt, col_top, fpos, frad, nfix, body_tpl, body_scale,
                  contact_off, contact_other, counters, given_xy, guard_ids, ck_other, ck_sx, ck_sy, ck_group,
-                 g_other, g_sx, g_sy, g_x, g_y, g_z, ties, saved):
-    """:func:`run_spheres` on caller-provided work buffers: the contact list (``ck_*``), its
-    pivot groups (``g_*``), the tie list and a copy of the counters."""
+                 g_other, g_sx, g_sy, g_x, g_y, g_z, ties, saved, ck_nx, ck_ny, ck_nz, ck_d):
+    """:func:`run_spheres` on caller-provided work buffers: the contact list (``ck_*``, with the
+    contact normals and distances of the current event), its pivot groups (``g_*``), the tie
+    list and a copy of the counters."""
     max_events, guard_policy, sticky_wall, max_redrops = iparams[0], iparams[1], iparams[2], iparams[3]
     tol_touch, tol_rate, tol_steep, trial, overlap_bound, margin0 = (fparams[0], fparams[1], fparams[2],
                                                                      fparams[3], fparams[4], fparams[5])
@@ -277,7 +288,7 @@ def _run_spheres(k0, k1, seed, iparams, fparams, tpl_rad, tpl_cum, tpl_size_kind
     perx, pery = gi[0, 3] != 0, gi[0, 4] != 0
     lx, ly = gf[0, 6], gf[0, 7]
     cell = search_cell(gf)
-    cos_trial, sin_trial = math.cos(trial), math.sin(trial)
+    sin_trial, cos_trial = sincos(trial)
     nw = walls.shape[0]
     ntpl = tpl_cum.shape[0]
     kcap = ck_other.shape[0]
@@ -401,6 +412,11 @@ def _run_spheres(k0, k1, seed, iparams, fparams, tpl_rad, tpl_cum, tpl_size_kind
                         counters[C_STICKY] += 1
                         break
                 # ---------------------------------------------------- motion.select
+                for kk in range(nk):
+                    j = ck_other[kk]
+                    if j >= 0:
+                        ck_nx[kk], ck_ny[kk], ck_nz[kk], ck_d[kk] = _contact_normal(
+                            px, py, pz, fpos[j, 0], fpos[j, 1], fpos[j, 2], ck_sx[kk], ck_sy[kk])
                 best_kind, bg1, bg2 = -1, -1, -1
                 best_mv = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0)
                 best_steep = 0.0
@@ -487,15 +503,17 @@ def _run_spheres(k0, k1, seed, iparams, fparams, tpl_rad, tpl_cum, tpl_size_kind
                             allowed = False
                             break
                         step = trial if mv[0] != 0.0 else trial * bscale
-                        pvx, pvy, pvz, pax, pay, paz = _vel(mv, px, py, pz)
+                        # the sphere is the body: p = c (both moved by the same arithmetic), so its
+                        # velocity and acceleration are those of c
+                        pvx, pvy, pvz, pax, pay, paz = vx, vy, vz, ax, ay, az
                         for kk in range(nk):
                             g = ck_group[kk]
                             if g == ga or g == gb:
                                 continue
                             j = ck_other[kk]
                             if j >= 0:
-                                r1, r2 = _rates_sphere(mv, px, py, pz, fpos[j, 0], fpos[j, 1], fpos[j, 2], ck_sx[kk],
-                                                       ck_sy[kk], bscale, pvx, pvy, pvz, pax, pay, paz)
+                                r1, r2 = _rates_sphere(mv, ck_nx[kk], ck_ny[kk], ck_nz[kk], ck_d[kk], bscale,
+                                                       pvx, pvy, pvz, pax, pay, paz)
                             else:
                                 w = -1 - j
                                 r1, r2 = _rates_wall(mv, walls[w, 0], walls[w, 1], walls[w, 2], bscale,
@@ -763,12 +781,12 @@ def _run_spheres(k0, k1, seed, iparams, fparams, tpl_rad, tpl_cum, tpl_size_kind
                     ev = EV_CONTACT
                 # loop._apply (one cos/sin for both points: the same values _disp computes)
                 if mv[0] == 0.0:
-                    px, py, pz = px + step * mv[1], py + step * mv[2], pz + step * mv[3]
                     cx, cy, cz = cx + step * mv[1], cy + step * mv[2], cz + step * mv[3]
+                    px, py, pz = cx + 0.0, cy + 0.0, cz + 0.0
                 else:
-                    cs, sn = math.cos(step), math.sin(step)
-                    px, py, pz = rotate_point(px, py, pz, mv[4], mv[5], mv[6], mv[1], mv[2], mv[3], cs, sn)
+                    sn, cs = sincos(step)
                     cx, cy, cz = rotate_point(cx, cy, cz, mv[4], mv[5], mv[6], mv[1], mv[2], mv[3], cs, sn)
+                    px, py, pz = cx + 0.0, cy + 0.0, cz + 0.0
                 if ev == EV_CONTACT:
                     counters[C_CONTACT_EVENTS] += 1
                 elif ev == EV_RELEASE:
