@@ -376,9 +376,9 @@ def _to_packing(scene: Scene, state: _State, t_setup: float, t_run: float) -> Pa
 def _to_packing_spheres(scene: Scene, state: _State, t_setup: float, t_run: float) -> Packing:
     """:func:`_to_packing` for the single-sphere kernel's lean state.
 
-    The engine's buffers are handed over (``copy=False``) and constant columns are broadcast
-    until the Packing materialises them once: at 10^7 spheres every extra array is ~1 s of
-    page faults and filling on this kind of machine."""
+    The engine's buffers are handed over (``copy=False``) and constant columns (orientation,
+    scale, template, contact kind) stay broadcasts in the Packing: 72 B per body not allocated,
+    which at 10^6 spheres is ~0.1 s of page faults on this kind of machine."""
     _, _, motion = _kernels()
     f0 = state.n_fixed0
     nf = int(state.nfix[0])

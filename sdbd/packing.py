@@ -21,10 +21,17 @@ _REQUIRED = ("sphere_centers", "sphere_radii", "sphere_body", "body_template", "
              "box", "periodic")
 
 
+def _row_broadcast(a: np.ndarray) -> bool:
+    """``a`` repeats one C-contiguous row along its first axis (``np.broadcast_to`` of a row)."""
+    return a.ndim >= 1 and len(a) > 1 and a.strides[0] == 0 and (a.ndim == 1 or a[0].flags.c_contiguous)
+
+
 def _ro_array(a, dtype=None, copy: bool = True) -> np.ndarray:
     """A read-only array of ``a``: a copy, or with ``copy=False`` ``a`` itself (a read-only view
-    of it) when it is already a C-contiguous array of ``dtype``."""
-    if not copy and isinstance(a, np.ndarray) and a.flags.c_contiguous and (dtype is None or a.dtype == dtype):
+    of it) when it is already a C-contiguous array of ``dtype`` or a broadcast of one row of it
+    (a constant column: kept without memory)."""
+    if (not copy and isinstance(a, np.ndarray) and (a.flags.c_contiguous or _row_broadcast(a))
+            and (dtype is None or a.dtype == dtype)):
         arr = a.view()
     else:
         arr = np.array(a, dtype=dtype, copy=True, order="C")
@@ -80,7 +87,10 @@ class Packing:
         of the stored dtype (float64 for coordinates, int64 for indices) is kept as a read-only
         view instead: for callers that hand over arrays they no longer use (the engine, the
         loader), which saves allocating and filling a second copy of a large bed. The caller
-        must not write to those arrays afterwards.
+        must not write to those arrays afterwards. A constant column given as a broadcast of
+        one row (``np.broadcast_to``: stride 0 along the first axis) is kept as that broadcast,
+        so identity orientations, unit scales and one template cost no memory; such an array
+        is read-only and not C-contiguous (``np.ascontiguousarray`` gives a compact copy).
     """
 
     def __init__(self, sphere_centers, sphere_radii, sphere_body, body_template, body_com, body_quat,

@@ -88,7 +88,8 @@ def _assert_identical(a, b):
     da, db = _arrays(a), _arrays(b)
     assert da.keys() == db.keys()
     for k in da:
-        x, y = np.asarray(da[k]), np.asarray(db[k])
+        # compact copies: a constant column may be a stride-0 broadcast, which has no byte view
+        x, y = np.ascontiguousarray(da[k]), np.ascontiguousarray(db[k])
         assert x.dtype == y.dtype and x.shape == y.shape, k
         assert np.array_equal(x, y) if x.dtype.kind not in "fc" else np.array_equal(x.view(np.uint8), y.view(np.uint8)), k
     ca, cb = a.meta["counters"], b.meta["counters"]

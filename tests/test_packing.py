@@ -28,6 +28,19 @@ def test_npz_round_trip_is_exact(packing, tmp_path):
         assert f["box"].shape == (2,) and f["periodic"].dtype == bool
 
 
+def test_npz_round_trip_of_broadcast_columns(tmp_path):
+    """The sphere kernel's constant columns are stride-0 broadcasts; the file holds them in full."""
+    p = sdbd.deposit(sdbd.Scene.periodic_box(sdbd.parse_shape("sphere"), 300, (6, 6), seed=4))
+    assert p.body_quat.strides[0] == 0
+    p.save(tmp_path / "s.npz")
+    q = sdbd.load(tmp_path / "s.npz")
+    for key in ("body_template", "body_quat", "body_scale", "contact_kind", "sphere_centers", "contact_index"):
+        a, b = getattr(q, key), getattr(p, key)
+        assert a.shape == b.shape and a.dtype == b.dtype and np.array_equal(a, b), key
+        assert a.flags.c_contiguous, key
+    assert np.array_equal(q.body_quat, np.tile([1.0, 0.0, 0.0, 0.0], (300, 1)))
+
+
 def test_spheres_of_a_body_are_kept_together_across_the_boundary(packing):
     off = packing.body_offsets
     for b in range(packing.n_bodies):
@@ -72,21 +85,42 @@ def test_copy_false_keeps_matching_arrays_and_copies_the_rest():
     copied = Packing(c, r, np.arange(4), np.zeros(4, np.int32), c, quat, (5, 5), (True, True), [tpl])
     assert np.shares_memory(kept.sphere_centers, c) and np.shares_memory(kept.sphere_radii, r)
     assert not np.shares_memory(copied.sphere_centers, c) and not np.shares_memory(copied.sphere_radii, r)
-    # another dtype (int32 template ids) or a broadcast view is materialised, C-contiguous
+    # another dtype (int32 template ids) is materialised, C-contiguous; a broadcast row is kept
+    # as it is by copy=False (no memory) and materialised by a copy
     assert kept.body_template.dtype == np.int64
+    assert kept.body_quat.strides == (0, 8) and np.shares_memory(kept.body_quat, quat)
     for p in (kept, copied):
         for name, a in _array_properties(p).items():
-            assert a.flags.c_contiguous and not a.flags.writeable, name
+            assert not a.flags.writeable, name
+            assert a.flags.c_contiguous or (p is kept and name == "body_quat"), name
         assert np.array_equal(p.body_quat, np.tile([1.0, 0, 0, 0], (4, 1)))
     c[0, 0] = 99.0  # the kept view follows its owner: that is what copy=False promises (and warns of)
     assert kept.sphere_centers[0, 0] == 99.0 and copied.sphere_centers[0, 0] == 0.0
 
 
-@pytest.mark.parametrize("shape", ["sphere", "rod:3"])
-def test_deposit_hands_over_c_contiguous_read_only_arrays(shape):
-    p = sdbd.deposit(sdbd.Scene.periodic_box(sdbd.parse_shape(shape), 200, (6, 6), seed=2))
+def test_copy_false_materialises_strided_arrays_that_are_not_row_broadcasts():
+    c = np.arange(24, dtype=float).reshape(8, 3)
+    com = np.broadcast_to(np.arange(4.0)[:, None], (4, 3))  # stride 0 along axis 1, not a repeated row
+    quat = np.tile([1.0, 0, 0, 0], (4, 1))
+    tpl = sdbd.parse_shape("sphere")
+    p = Packing(c[::2], np.ones(4), np.arange(4), np.zeros(4, np.int64), com, quat, (5, 5), (True, True), [tpl],
+                copy=False)
     for name, a in _array_properties(p).items():
-        assert a.flags.c_contiguous and not a.flags.writeable, name
+        assert a.flags.c_contiguous, name
+    assert np.array_equal(p.sphere_centers, c[::2]) and np.array_equal(p.body_com, np.repeat(np.arange(4.0), 3).reshape(4, 3))
+
+
+@pytest.mark.parametrize("shape", ["sphere", "rod:3"])
+def test_deposit_hands_over_read_only_arrays(shape):
+    p = sdbd.deposit(sdbd.Scene.periodic_box(sdbd.parse_shape(shape), 200, (6, 6), seed=2))
+    # the sphere kernel's constant columns are broadcasts (no memory); everything else compact
+    constant = {"body_quat", "body_scale", "body_template"} if shape == "sphere" else set()
+    for name, a in _array_properties(p).items():
+        assert not a.flags.writeable, name
+        if name in constant:
+            assert a.strides[0] == 0, name
+        else:
+            assert a.flags.c_contiguous, name
     ref = Packing(*(getattr(p, k) for k in ("sphere_centers", "sphere_radii", "sphere_body", "body_template",
                                             "body_com", "body_quat", "box", "periodic")), p.templates,
                   body_scale=p.body_scale, walls=p.walls, contact_offset=p.contact_offset,
