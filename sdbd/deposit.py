@@ -377,8 +377,9 @@ def _to_packing_spheres(scene: Scene, state: _State, t_setup: float, t_run: floa
     """:func:`_to_packing` for the single-sphere kernel's lean state.
 
     The engine's buffers are handed over (``copy=False``) and constant columns (orientation,
-    scale, template, contact kind) stay broadcasts in the Packing: 72 B per body not allocated,
-    which at 10^6 spheres is ~0.1 s of page faults on this kind of machine."""
+    scale, template; the contact kind when every contact is with a deposited sphere) stay
+    broadcasts in the Packing: 48 B per body not allocated, which at 10^6 spheres is ~0.1 s of
+    page faults on this kind of machine. The contact columns are made in one pass."""
     _, _, motion = _kernels()
     f0 = state.n_fixed0
     nf = int(state.nfix[0])
@@ -392,22 +393,22 @@ def _to_packing_spheres(scene: Scene, state: _State, t_setup: float, t_run: floa
     coff = state.contact_off
     nc = int(coff[-1])
     other = state.contact_other[:nc]
-    csph = np.repeat(body, np.diff(coff))
-    if f0 or (nc and other.min() < 0):
-        index = other.astype(np.int64)
-        kind = np.full(nc, CONTACT_SPHERE, dtype=np.int64)
-        kind[other < f0] = CONTACT_FIXED
-        kind[other < 0] = CONTACT_WALL
-        index[other >= f0] -= f0
-        wall = other < 0
-        index[wall] = -1 - index[wall]
-    else:
-        index = other
+    engine_bytes = state.nbytes()
+    # the grid is not needed any more: freed first, its memory is reused by the arrays below
+    # (fresh memory costs page faults)
+    state.head = state.nxt = state.col_top = None
+    from ._kernels import spheres
+    csph = np.empty(nc, dtype=np.int64)
+    index = np.empty(nc, dtype=np.int64)
+    several_kinds = bool(f0 or (nc and other.min() < 0))
+    kind = np.empty(nc if several_kinds else 0, dtype=np.int64)
+    spheres.packing_contacts(coff, other, f0, csph, index, kind, CONTACT_SPHERE, CONTACT_FIXED, CONTACT_WALL)
+    if not several_kinds:
         kind = np.broadcast_to(np.int64(CONTACT_SPHERE), (nc,))
     counters = {name: int(v) for name, v in zip(motion.COUNTER_NAMES, state.counters)}
     meta = {
         "scene": scene.to_dict(), "counters": counters, "run_seconds": t_run, "setup_seconds": t_setup,
-        "engine_bytes": state.nbytes(), "overlap_bound": OVERLAP_BOUND, "kernel": "spheres",
+        "engine_bytes": engine_bytes, "overlap_bound": OVERLAP_BOUND, "kernel": "spheres",
         "guard_frozen_bodies": _guard_frozen(state),
     }
     return Packing(pos, rad, body, body_tpl, pos, quat, scene.base,

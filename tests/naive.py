@@ -526,3 +526,13 @@ def touching_pairs(query, q_rad, targets, t_rad, box, per, slack):
                 if np.linalg.norm(query[i] - p) <= slack * (q_rad[i] + t_rad[j]):
                     out.append((i, j, p[0], p[1], p[2]))
     return sorted(out)
+
+
+# ------------------------------------------------------------------ packing contacts
+def packing_contacts(coff, other, n_fixed, k_sphere, k_fixed, k_wall):
+    """Twin of ``spheres.packing_contacts``: the contact columns by whole-array numpy."""
+    other = np.asarray(other, dtype=np.int64)
+    sphere = np.repeat(np.arange(len(coff) - 1), np.diff(coff))
+    kind = np.where(other < 0, k_wall, np.where(other < n_fixed, k_fixed, k_sphere))
+    index = np.where(other < 0, -1 - other, np.where(other < n_fixed, other, other - n_fixed))
+    return sphere, index, kind

@@ -128,3 +128,28 @@ def test_deposit_hands_over_read_only_arrays(shape):
     for name, a in _array_properties(ref).items():
         b = getattr(p, name)
         assert a.dtype == b.dtype and np.array_equal(a, b), name
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_packing_contacts_kernel_matches_numpy(seed):
+    """The sphere kernel's one-pass contact columns against whole-array numpy (tests/naive.py),
+    with walls, fixed and deposited spheres, bodies without contacts, and without kinds."""
+    import naive
+    from sdbd._kernels import spheres
+    from sdbd.packing import CONTACT_FIXED, CONTACT_SPHERE, CONTACT_WALL
+
+    rng = np.random.default_rng(seed)
+    counts = rng.integers(0, 5, size=300)
+    coff = np.zeros(301, dtype=np.int32)
+    np.cumsum(counts, out=coff[1:])
+    n_fixed = int(rng.integers(0, 50))
+    other = rng.integers(-3, n_fixed + 400, size=int(coff[-1])).astype(np.int32)
+    ref = naive.packing_contacts(coff, other, n_fixed, CONTACT_SPHERE, CONTACT_FIXED, CONTACT_WALL)
+    out = [np.full(len(other), -99, dtype=np.int64) for _ in range(3)]
+    spheres.packing_contacts(coff, other, n_fixed, *out, CONTACT_SPHERE, CONTACT_FIXED, CONTACT_WALL)
+    for a, b in zip(out, ref):
+        assert np.array_equal(a, b)
+    none = np.zeros(0, dtype=np.int64)
+    sph, idx = np.empty(len(other), np.int64), np.empty(len(other), np.int64)
+    spheres.packing_contacts(coff, other, n_fixed, sph, idx, none, CONTACT_SPHERE, CONTACT_FIXED, CONTACT_WALL)
+    assert np.array_equal(sph, ref[0]) and np.array_equal(idx, ref[1])

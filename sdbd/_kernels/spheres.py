@@ -252,6 +252,31 @@ def _level(gi, gf, lev):
 
 # ------------------------------------------------------------------------- the loop
 @njit(cache=True, nogil=True, error_model="numpy")
+def packing_contacts(coff, other, n_fixed, sphere, index, kind, k_sphere, k_fixed, k_wall):
+    """The Packing's contact CSR columns from the kernel's (``contact_off``, ``contact_other``)
+    in one pass: the body (= sphere) of each contact, the obstacle's index in its kind
+    (``-1 - w`` for wall ``w``, ``j`` for fixed sphere ``j``, ``j - n_fixed`` for a deposited
+    sphere) and, when ``kind`` is not empty, the kind codes ``k_*``."""
+    write_kind = kind.shape[0] > 0
+    for b in range(coff.shape[0] - 1):
+        for c in range(coff[b], coff[b + 1]):
+            sphere[c] = b
+            o = other[c]
+            if o < 0:
+                index[c] = -1 - o
+                if write_kind:
+                    kind[c] = k_wall
+            elif o < n_fixed:
+                index[c] = o
+                if write_kind:
+                    kind[c] = k_fixed
+            else:
+                index[c] = o - n_fixed
+                if write_kind:
+                    kind[c] = k_sphere
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
 def run_spheres(k0, k1, seed, iparams, fparams, tpl_rad, tpl_cum, tpl_size_kind, tpl_size_par, tpl_bound,
                 region, walls, gi, gf, head, nxt, col_top, fpos, frad, nfix, body_tpl, body_scale,
                 contact_off, contact_other, counters, given_xy, guard_ids):
