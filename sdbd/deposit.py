@@ -7,6 +7,7 @@ from typing import Callable
 
 import numpy as np
 
+from . import _memory
 from .packing import CONTACT_FIXED, CONTACT_SPHERE, CONTACT_WALL, Packing
 from .scene import Scene
 
@@ -112,11 +113,11 @@ class _State:
         gi[:, 6] = np.concatenate([[0], np.cumsum(gi[:-1, 0] * gi[:-1, 1])])
         self.gi = gi
         self.gf = np.array([f for _, f in levels], dtype=float)
-        self.head = np.full(int(np.sum(gi[:, 0] * gi[:, 1] * gi[:, 2])), -1, dtype=np.int32)
+        self.head = _memory.full(int(np.sum(gi[:, 0] * gi[:, 1] * gi[:, 2])), -1, dtype=np.int32)
         self.col_top = np.full(int(np.sum(gi[:, 0] * gi[:, 1])), -np.inf)
-        self.fpos = np.zeros((cap, 3))
-        self.frad = np.zeros(cap)
-        self.nxt = np.full(cap, -1, dtype=np.int32)
+        self.fpos = _memory.zeros((cap, 3))
+        self.frad = _memory.zeros(cap)
+        self.nxt = _memory.full(cap, -1, dtype=np.int32)
         # [fixed spheres stored, grid level to grow when the kernel returns GRID_FULL]
         self.nfix = np.array([n_fixed, -1], dtype=np.int64)
         n = scene.count
@@ -127,22 +128,22 @@ class _State:
             vary_scale = any(c.size.code != 0 for c in comps)
             self.body_tpl = np.zeros(n if vary_tpl else 0, dtype=np.int32)
             self.body_scale = np.zeros(n if vary_scale else 0)
-            self.contact_off = np.zeros(n + 1, dtype=np.int32)
+            self.contact_off = _memory.zeros(n + 1, dtype=np.int32)
             ccap = max(64, int(n * 3.1) + 64)
             self.contact_sph = np.zeros(0, dtype=np.int32)
-            self.contact_other = np.zeros(ccap, dtype=np.int32)
+            self.contact_other = _memory.zeros(ccap, dtype=np.int32)
             self.body_com = self.body_quat = self.body_off = None
             self.cand_idx = self.cand_sx = self.cand_sy = None
         else:
-            self.body_tpl = np.zeros(n, dtype=np.int32)
-            self.body_scale = np.zeros(n)
-            self.body_com = np.zeros((n, 3))
-            self.body_quat = np.zeros((n, 4))
-            self.body_off = np.zeros(n + 1, dtype=np.int64)
-            self.contact_off = np.zeros(n + 1, dtype=np.int64)
+            self.body_tpl = _memory.zeros(n, dtype=np.int32)
+            self.body_scale = _memory.zeros(n)
+            self.body_com = _memory.zeros((n, 3))
+            self.body_quat = _memory.zeros((n, 4))
+            self.body_off = _memory.zeros(n + 1, dtype=np.int64)
+            self.contact_off = _memory.zeros(n + 1, dtype=np.int64)
             ccap = max(64, int(n * 3.5) + 64)
-            self.contact_sph = np.zeros(ccap, dtype=np.int32)
-            self.contact_other = np.zeros(ccap, dtype=np.int32)
+            self.contact_sph = _memory.zeros(ccap, dtype=np.int32)
+            self.contact_other = _memory.zeros(ccap, dtype=np.int32)
             self.cand_idx = np.zeros(4096, dtype=np.int64)
             self.cand_sx = np.zeros(4096)
             self.cand_sy = np.zeros(4096)
@@ -379,14 +380,15 @@ def _to_packing_spheres(scene: Scene, state: _State, t_setup: float, t_run: floa
     The engine's buffers are handed over (``copy=False``) and constant columns (orientation,
     scale, template; the contact kind when every contact is with a deposited sphere) stay
     broadcasts in the Packing: 48 B per body not allocated, which at 10^6 spheres is ~0.1 s of
-    page faults on this kind of machine. The contact columns are made in one pass."""
+    page faults on this kind of machine. The sphere-body and contact columns are made in one
+    pass, in memory mapped without the huge-page advice (see :mod:`sdbd._memory`)."""
     _, _, motion = _kernels()
     f0 = state.n_fixed0
     nf = int(state.nfix[0])
     n = scene.count
     pos = state.fpos[f0:nf]
     rad = state.frad[f0:nf]
-    body = np.arange(n, dtype=np.int64)
+    body = _memory.zeros(n, dtype=np.int64)
     body_tpl = state.body_tpl if len(state.body_tpl) else np.broadcast_to(np.int64(0), (n,))
     body_scale = state.body_scale if len(state.body_scale) else np.broadcast_to(1.0, (n,))
     quat = np.broadcast_to(np.array([1.0, 0.0, 0.0, 0.0]), (n, 4))
@@ -394,15 +396,16 @@ def _to_packing_spheres(scene: Scene, state: _State, t_setup: float, t_run: floa
     nc = int(coff[-1])
     other = state.contact_other[:nc]
     engine_bytes = state.nbytes()
-    # the grid is not needed any more: freed first, its memory is reused by the arrays below
-    # (fresh memory costs page faults)
+    # the grid is not needed any more: freed before the arrays below are made (a lower peak)
     state.head = state.nxt = state.col_top = None
     from ._kernels import spheres
-    csph = np.empty(nc, dtype=np.int64)
-    index = np.empty(nc, dtype=np.int64)
+    csph = _memory.zeros(nc, dtype=np.int64)
+    index = _memory.zeros(nc, dtype=np.int64)
+    coff64 = _memory.zeros(n + 1, dtype=np.int64)
     several_kinds = bool(f0 or (nc and other.min() < 0))
-    kind = np.empty(nc if several_kinds else 0, dtype=np.int64)
-    spheres.packing_contacts(coff, other, f0, csph, index, kind, CONTACT_SPHERE, CONTACT_FIXED, CONTACT_WALL)
+    kind = _memory.zeros(nc if several_kinds else 0, dtype=np.int64)
+    spheres.packing_contacts(coff, other, f0, body, coff64, csph, index, kind, CONTACT_SPHERE, CONTACT_FIXED,
+                             CONTACT_WALL)
     if not several_kinds:
         kind = np.broadcast_to(np.int64(CONTACT_SPHERE), (nc,))
     counters = {name: int(v) for name, v in zip(motion.COUNTER_NAMES, state.counters)}
@@ -414,5 +417,5 @@ def _to_packing_spheres(scene: Scene, state: _State, t_setup: float, t_run: floa
     return Packing(pos, rad, body, body_tpl, pos, quat, scene.base,
                    scene.periodic, state.templates, body_scale=body_scale, walls=scene.wall_array(),
                    fixed_centers=scene.fixed_centers, fixed_radii=scene.fixed_radii,
-                   contact_offset=coff, contact_sphere=csph, contact_kind=kind,
+                   contact_offset=coff64, contact_sphere=csph, contact_kind=kind,
                    contact_index=index, engine="sdbd", meta=meta, copy=False)

@@ -530,9 +530,12 @@ def touching_pairs(query, q_rad, targets, t_rad, box, per, slack):
 
 # ------------------------------------------------------------------ packing contacts
 def packing_contacts(coff, other, n_fixed, k_sphere, k_fixed, k_wall):
-    """Twin of ``spheres.packing_contacts``: the contact columns by whole-array numpy."""
+    """Twin of ``spheres.packing_contacts``: the sphere-body and contact columns by whole-array
+    numpy, ``(body, offset, sphere, index, kind)``."""
     other = np.asarray(other, dtype=np.int64)
+    body = np.arange(len(coff) - 1, dtype=np.int64)
+    offset = np.asarray(coff, dtype=np.int64)
     sphere = np.repeat(np.arange(len(coff) - 1), np.diff(coff))
     kind = np.where(other < 0, k_wall, np.where(other < n_fixed, k_fixed, k_sphere))
     index = np.where(other < 0, -1 - other, np.where(other < n_fixed, other, other - n_fixed))
-    return sphere, index, kind
+    return body, offset, sphere, index, kind

@@ -132,8 +132,9 @@ def test_deposit_hands_over_read_only_arrays(shape):
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_packing_contacts_kernel_matches_numpy(seed):
-    """The sphere kernel's one-pass contact columns against whole-array numpy (tests/naive.py),
-    with walls, fixed and deposited spheres, bodies without contacts, and without kinds."""
+    """The sphere kernel's one-pass sphere-body and contact columns against whole-array numpy
+    (tests/naive.py), with walls, fixed and deposited spheres, bodies without contacts, and
+    without kinds."""
     import naive
     from sdbd._kernels import spheres
     from sdbd.packing import CONTACT_FIXED, CONTACT_SPHERE, CONTACT_WALL
@@ -145,11 +146,15 @@ def test_packing_contacts_kernel_matches_numpy(seed):
     n_fixed = int(rng.integers(0, 50))
     other = rng.integers(-3, n_fixed + 400, size=int(coff[-1])).astype(np.int32)
     ref = naive.packing_contacts(coff, other, n_fixed, CONTACT_SPHERE, CONTACT_FIXED, CONTACT_WALL)
-    out = [np.full(len(other), -99, dtype=np.int64) for _ in range(3)]
+    out = [np.full(300, -99, dtype=np.int64), np.full(301, -99, dtype=np.int64)]
+    out += [np.full(len(other), -99, dtype=np.int64) for _ in range(3)]
     spheres.packing_contacts(coff, other, n_fixed, *out, CONTACT_SPHERE, CONTACT_FIXED, CONTACT_WALL)
     for a, b in zip(out, ref):
-        assert np.array_equal(a, b)
+        assert a.dtype == np.int64 and np.array_equal(a, b)
     none = np.zeros(0, dtype=np.int64)
+    body, off = np.empty(300, np.int64), np.empty(301, np.int64)
     sph, idx = np.empty(len(other), np.int64), np.empty(len(other), np.int64)
-    spheres.packing_contacts(coff, other, n_fixed, sph, idx, none, CONTACT_SPHERE, CONTACT_FIXED, CONTACT_WALL)
-    assert np.array_equal(sph, ref[0]) and np.array_equal(idx, ref[1])
+    spheres.packing_contacts(coff, other, n_fixed, body, off, sph, idx, none, CONTACT_SPHERE, CONTACT_FIXED,
+                             CONTACT_WALL)
+    assert np.array_equal(sph, ref[2]) and np.array_equal(idx, ref[3])
+    assert np.array_equal(body, ref[0]) and np.array_equal(off, ref[1])

@@ -252,13 +252,17 @@ def _level(gi, gf, lev):
 
 # ------------------------------------------------------------------------- the loop
 @njit(cache=True, nogil=True, error_model="numpy")
-def packing_contacts(coff, other, n_fixed, sphere, index, kind, k_sphere, k_fixed, k_wall):
-    """The Packing's contact CSR columns from the kernel's (``contact_off``, ``contact_other``)
-    in one pass: the body (= sphere) of each contact, the obstacle's index in its kind
+def packing_contacts(coff, other, n_fixed, body, offset, sphere, index, kind, k_sphere, k_fixed, k_wall):
+    """The Packing's sphere and contact columns from the kernel's (``contact_off``,
+    ``contact_other``) in one pass: the body of each sphere (itself), the CSR offsets as
+    ``int64``, the body (= sphere) of each contact, the obstacle's index in its kind
     (``-1 - w`` for wall ``w``, ``j`` for fixed sphere ``j``, ``j - n_fixed`` for a deposited
     sphere) and, when ``kind`` is not empty, the kind codes ``k_*``."""
     write_kind = kind.shape[0] > 0
-    for b in range(coff.shape[0] - 1):
+    nb = coff.shape[0] - 1
+    for b in range(nb):
+        body[b] = b
+        offset[b] = coff[b]
         for c in range(coff[b], coff[b + 1]):
             sphere[c] = b
             o = other[c]
@@ -274,6 +278,7 @@ def packing_contacts(coff, other, n_fixed, sphere, index, kind, k_sphere, k_fixe
                 index[c] = o - n_fixed
                 if write_kind:
                     kind[c] = k_sphere
+    offset[nb] = coff[nb]
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
