@@ -26,7 +26,7 @@ def warm(quiet: bool = False) -> dict[str, float]:
         measure = None
     times: dict[str, float] = {}
     for shape in ("sphere", "rod:2"):
-        scene = Scene.periodic_box(parse_shape(shape), count=60, base=(4.0, 4.0), seed=1)
+        scene = Scene.periodic_box(parse_shape(shape), count=300, base=(4.0, 4.0), seed=1)
         t0 = time.perf_counter()
         packing = deposit(scene)
         times[f"deposit {shape}"] = time.perf_counter() - t0

@@ -86,6 +86,15 @@ def test_body_centres_and_same_body_exclusion():
     assert abs(np.average(bodies.rdf[sel], weights=bodies.counts[sel]) - 1) < 0.03
 
 
+def test_r_max_just_below_half_period_is_not_rounded_up_onto_it():
+    # rounding 0.499 L up to whole bins of 0.02 passes L / 2: the last bin is dropped instead
+    b = fcc_bed((4, 4, 8))
+    r_max = 0.499 * b.box[0]
+    g = RDF(r_max=r_max, bin_width=0.02, margin=0, diameter=1.0).compute(b)
+    assert g.bin_edges[-1] < 0.5 * b.box[0]
+    assert g.bin_edges[-1] == pytest.approx(0.02 * np.floor(r_max / 0.02))
+
+
 def test_invalid_parameters():
     b = fcc_bed((3, 3, 6))
     with pytest.raises(ValueError, match="half the period"):

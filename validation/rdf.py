@@ -37,7 +37,8 @@ class RDF(Analysis):
     Parameters
     ----------
     r_max : float, optional
-        Largest distance (length); default 5 diameters.
+        Largest distance (length); default 5 diameters. Rounded up to a whole number of bins,
+        or down where rounding up would reach half a periodic box length.
     bin_width : float, optional
         Bin width (length); default 0.02 diameters.
     of : {"spheres", "bodies"}
@@ -89,7 +90,10 @@ class RDF(Analysis):
             if bed.periodic[ax] and not r_max < 0.5 * bed.box[ax]:
                 raise ValueError(f"r_max {r_max:.4g} must be below half the period "
                                  f"{0.5 * bed.box[ax]:.4g} along {'xy'[ax]}")
+        # r_max is rounded up to whole bins, or down where rounding up would reach half a period
         nb = int(np.ceil(r_max / width))
+        if any(bed.periodic[ax] and nb * width >= 0.5 * bed.box[ax] for ax in range(2)):
+            nb -= 1
         edges = np.linspace(0.0, nb * width, nb + 1)
         r_max = float(edges[-1])
         try:
