@@ -55,7 +55,7 @@ def machine_info() -> str:
 
 
 def base_for(shape: str, n_spheres: int, mean_m: float) -> tuple[float, float]:
-    """A periodic base of at least 20 x 20 (the issue's setting), larger for very long runs so that
+    """A periodic base of at least 20 x 20 (the benchmark's setting), larger for very long runs so that
     the bed stays a few hundred diameters high at most."""
     side = 20.0
     if shape == "sphere" and n_spheres > 2_000_000:

@@ -5,7 +5,7 @@
 
 The second form sums the measured run times of a summary (engine wall time and total task time
 with measurement and checks), per engine and group, and the sphere-steps per second of the DEM
-runs (the cost model used to size the suites: LIGGGHTS ~5·10⁶, YADE ~1.5·10⁶ on this machine).
+runs (the cost model used to size the suites: LIGGGHTS ~5·10⁶, YADE ~1.5·10⁶ on a 2-core Xeon).
 """
 from __future__ import annotations
 

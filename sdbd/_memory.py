@@ -1,10 +1,10 @@
 """Large write-once arrays in their own anonymous memory mapping.
 
 numpy asks the kernel for transparent huge pages (``madvise(MADV_HUGEPAGE)``) on every
-allocation of 4 MiB or more. With the Linux setting ``defrag=madvise`` (the one of the
-development VM) the first touch of such memory may stall in direct compaction, and on a
+allocation of 4 MiB or more. With the Linux setting ``defrag=madvise`` (common on cloud
+virtual machines) the first touch of such memory may stall in direct compaction, and on a
 virtual machine whose host reclaims freed guest memory every huge page is also new to the
-host: measured there, first touch cost ~2 ms/MB with the advice and ~0.4 ms/MB without it.
+host: on a 2-core Xeon VM first touch cost ~2 ms/MB with the advice and ~0.4 ms/MB without it.
 The engine's buffers and the Packing's arrays are written once, front to back, and worked on
 near their ends (the top of the bed), so huge pages buy them nothing: they are mapped here
 without the advice. numpy's own (global) setting is left alone.

@@ -20,7 +20,7 @@ class DepositionError(RuntimeError):
 
 
 _GUARD = {"redrop": 0, "freeze": 1, "error": 2}
-#: overlap bound of the invariant tests (fraction of the smaller radius), spec section 7
+#: overlap bound of the invariant tests (fraction of the smaller radius), docs/model.md section 7
 OVERLAP_BOUND = 2e-8
 #: a body starts this fraction of its bounding radius above everything below it
 START_MARGIN = 1e-6

@@ -194,7 +194,7 @@ class Material:
 
 @dataclass(frozen=True)
 class Tolerances:
-    """Every tolerance of the model, named (see ``shared/spec/model.md``).
+    """Every tolerance of the model, named (see ``docs/model.md`` section 6).
 
     All are relative: ``touch`` and the rate tolerances are fractions of the moving sphere's
     radius (or of the body's bounding radius), so they mean the same at any height.

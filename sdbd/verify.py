@@ -1,6 +1,6 @@
 """Independent verification of a finished :class:`~sdbd.Packing`.
 
-This module re-checks the invariants of ``shared/spec/model.md`` section 7 *without* the
+This module re-checks the invariants of ``docs/model.md`` section 7 *without* the
 engine: it uses only numpy and :class:`scipy.spatial.cKDTree`, never imports
 ``sdbd._kernels`` and never evaluates the engine's closed-form rate formulas. Every
 decision is made by applying the rigid motion of the model to the body for a small, finite
@@ -20,7 +20,7 @@ For body ``k`` the contacts are the pairs (body sphere ``i``, obstacle) with a g
 ``contact_tol · a_i``, where obstacles are the spheres of bodies ``< k``, the fixed boundary
 spheres (each periodic image separately) and the walls. Contacts are grouped by *pivot*: one
 obstacle sphere image (pivot point = its centre) or one wall (pivot at infinity). The
-candidate motions are the ones of the model (section 3 of the spec):
+candidate motions are the ones of the model (``docs/model.md`` section 3):
 
 =====================  ====================================================
 kept pivots            rigid motion (both senses of every axis are tried)
@@ -108,7 +108,7 @@ class VerifyReport:
     marginal_ids : tuple of int
     n_few_supports : int
         Bodies without any wall contact and with fewer than three sphere pivots (hanging or
-        collinear states; legitimate, but counted, spec section 7).
+        collinear states; legitimate, but counted, ``docs/model.md`` section 7).
     few_support_ids : tuple of int
     n_walls_only : int
         Bodies whose only pivots are walls (e.g. lying on the floor).
@@ -477,7 +477,7 @@ def check_packing(packing, *, overlap_bound: float = 2e-8, contact_tol: float | 
     packing : Packing
         A finished bed (any engine; the stability test is meaningful for SDBD beds).
     overlap_bound : float
-        Allowed overlap relative to the smaller radius of the pair (spec: 2e-8).
+        Allowed overlap relative to the smaller radius of the pair (the model's bound: 2e-8).
     contact_tol : float, optional
         A body sphere of radius ``a`` touches an obstacle when the gap is ``<= contact_tol · a``.
         Default: the engine's own touch tolerance from ``meta["scene"]["tolerances"]["touch"]``

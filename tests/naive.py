@@ -377,7 +377,7 @@ def contact_gap(P, A, sphere, obstacle, x=None):
 
 def candidate_motions(c, pivots):
     """The candidate motions of the model for the pivots (``("s", s)`` or ``("w", m)``), as in
-    the table of ``shared/spec/model.md`` section 3. Senses are fixed by trial: the one that
+    the table of ``docs/model.md`` section 3. Senses are fixed by trial: the one that
     lowers ``c`` at a small step (both when neither does to first order)."""
     c = np.asarray(c, float)
     out = [Motion(0, -1, -1, False, -EZ, c, "free fall")]

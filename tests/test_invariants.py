@@ -1,4 +1,4 @@
-"""Invariants of finished beds (spec section 7), checked by the independent ``sdbd.verify``:
+"""Invariants of finished beds (docs/model.md section 7), checked by the independent ``sdbd.verify``:
 no overlap beyond 2e-8 of a radius, every body stable against the bodies deposited before it,
 rigid bodies, bit-for-bit determinism, translation invariance, and the Visscher–Bolsterli
 numbers (φ = 0.581 ± 0.002, Z = 6.00 ± 0.01) for monodisperse spheres.
@@ -171,7 +171,7 @@ def test_translating_the_periodic_cell_changes_nothing_but_the_translation(shape
 
 def test_lifting_the_whole_scene_changes_nothing_but_the_height():
     """The same scene 1000 diameters higher (floor, fixed spheres and all): the bed is the same
-    to the precision of the coordinates (~1e-13 at a height of 1e3; spec section 6)."""
+    to the precision of the coordinates (~1e-13 at a height of 1e3; docs/model.md section 6)."""
     fc, fr = sdbd.rough_floor((8, 8), seed=2)
     n = 300
     rng = np.random.default_rng(3)
@@ -190,7 +190,7 @@ def test_lifting_the_whole_scene_changes_nothing_but_the_height():
 
 # ------------------------------------------------------------------- Visscher–Bolsterli
 def test_monodisperse_spheres_phi_and_coordination():
-    """Spec section 7: bulk φ = 0.581 ± 0.002 and Z = 6.00 ± 0.01 (40 000 spheres on a 20×20
+    """docs/model.md section 7: bulk φ = 0.581 ± 0.002 and Z = 6.00 ± 0.01 (40 000 spheres on a 20×20
     periodic base; ~5 s: deposition ~1 s, measurement and verification ~4 s)."""
     from validation.measure import measure
 

@@ -536,7 +536,7 @@ def test_direction_release_angle(p, s, d, u, tm):
 
 
 def test_pivot_release_matches_spec_form():
-    """Spec section 4: release of contact 2 when ``r'_z = s'_z (c'·r') / (c'·s')`` — at the
+    """docs/model.md section 4: release of contact 2 when ``r'_z = s'_z (c'·r') / (c'·s')`` — at the
     kernel's angle the rotated sphere centre satisfies it, and the naive swing rate changes sign."""
     rng = np.random.default_rng(7)
     n_checked = 0
@@ -618,7 +618,7 @@ def test_plane_contact_distance(p, a, m, h, v):
 
 
 def test_free_fall_onto_sphere_matches_spec():
-    """Spec section 4: free fall onto a sphere drops ``z_p - z_q - sqrt((a + b)² - ρ²)``."""
+    """docs/model.md section 4: free fall onto a sphere drops ``z_p - z_q - sqrt((a + b)² - ρ²)``."""
     rng = np.random.default_rng(3)
     for _ in range(200):
         p, q = rng.uniform(-2, 2, size=(2, 3))

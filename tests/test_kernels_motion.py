@@ -1,7 +1,7 @@
 """Motion kernels (``sdbd/_kernels/motion.py``): velocities, contact rates, motion building and
 the selection rule, against brute-force twins in ``tests/naive.py``.
 
-The naive selection enumerates the candidate motions of the model (spec section 3), applies
+The naive selection enumerates the candidate motions of the model (docs/model.md section 3), applies
 each one to the body for two finite steps (1e-5 and 1e-3 of the fastest point's travel) and
 classifies every decisive quantity (the height of ``c``, the gap of every non-kept contact)
 by Richardson extrapolation: first order when ``|rate| >= 1e-6``, second order (sign of the

@@ -100,7 +100,7 @@ def test_rod_lying_flat_lands_flat():
 
 
 def test_rod_falling_slightly_tilted_stops_on_its_lower_end():
-    """Spec section 3: a body whose only contact is the horizontal floor cannot descend (a wall
+    """docs/model.md section 3: a body whose only contact is the horizontal floor cannot descend (a wall
     is a pivot at infinity; sliding on a horizontal wall is no motion), so a tilted rod stops on
     its first floor contact."""
     a = math.radians(5.0)
@@ -240,7 +240,7 @@ def test_deposit_needs_a_scene():
         sdbd.deposit({"count": 3})
 
 
-# ------------------------------------------------ degenerate cases (engine bugs found here)
+# ------------------------------------------------ degenerate cases (each once broke the engine)
 @pytest.mark.parametrize("scene_kind", ["corner", "groove"])
 def test_tied_sense_next_to_a_wall_does_not_freeze_the_body(scene_kind):
     """c exactly above the axis through a sphere pivot and a wall (corner) or through two sphere
@@ -266,8 +266,8 @@ def test_tied_sense_next_to_a_wall_does_not_freeze_the_body(scene_kind):
 
 def test_release_coinciding_with_a_floor_contact():
     """A sphere rolling off a fixed sphere that sits 2e-16 above the floor reaches the pivot's
-    height (release) 2e-16 rad before the floor: the floor contact must still be found (fixed
-    in 706fdbb; before, the sphere fell through the floor: 'fell below everything')."""
+    height (release) 2e-16 rad before the floor: the floor contact must still be found (missing
+    it, the sphere falls through the floor: 'fell below everything')."""
     s = [10.186500912929056, 18.12550844085034, 0.5000000000000002]
     sc = Scene.periodic_box(SPHERE, 1, (20, 20), fixed_centers=[s], fixed_radii=[0.5])
     p, _ = run(sc, [[10.061025838413942, 17.66151996623472]])
@@ -276,9 +276,9 @@ def test_release_coinciding_with_a_floor_contact():
 
 def test_release_coinciding_with_a_sphere_contact():
     """Six spheres of a crystalline patch where a pair rotation's release and a new sphere
-    contact coincide to 4e-16 rad (a body sphere touches two fixed spheres at once, spec
-    section 6): the new contact must join (before 706fdbb the body passed into the sphere,
-    overlap 0.96 of a radius)."""
+    contact coincide to 4e-16 rad (a body sphere touches two fixed spheres at once,
+    docs/model.md section 6): the new contact must join (missing it, the body passes into the
+    sphere, overlap 0.96 of a radius)."""
     fc = [[18.048624717272507, 4.343319899484741, 0.5], [19.018839427338687, 4.101073297091238, 0.5],
           [18.323940360652355, 3.3819660122453223, 0.5000000000000001],
           [18.74352378395884, 5.062427184330657, 0.5000000000000002],

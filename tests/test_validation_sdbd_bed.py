@@ -1,5 +1,5 @@
 """Cross-check on a real SDBD bed (slow; needs the sdbd engine): the reference values of
-docs/spec section 7, bulk φ = 0.581 ± 0.002 and bulk Z = 6, measured by the neutral code,
+docs/model.md section 7, bulk φ = 0.581 ± 0.002 and bulk Z = 6, measured by the neutral code,
 also through the .npz file and the Packing object."""
 
 import numpy as np

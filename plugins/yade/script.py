@@ -15,7 +15,7 @@ exact values and YADE's own estimate is recorded.  Periodic scenes use a periodi
 tall z period and a fixed box larger than the cell as floor (an infinite ``utils.wall`` in a
 periodic cell aborts the collider).  Bodies start at least one sphere radius away from every
 wall: YADE 2023.02a's periodic collider missed the floor contact of bodies whose bounds already
-overlapped such a box at the first step (they fell through; seen here).
+overlapped such a box at the first step (they fell through).
 
 Output: ``result.json`` (status, steps, kinetic-energy history, mass-property differences) and
 ``spheres.txt`` (one line per sphere: body, member, species, x, y, z, r; metres, positions

@@ -6,7 +6,7 @@ For every task of the reference summary and every tracked metric present in both
 
 with ``k`` and ``floor`` per engine class (:data:`TOLERANCES`, also written into every summary):
 
-* **SDBD** is deterministic: the same seed gives the same bed bit for bit (spec section 7), so the
+* **SDBD** is deterministic: the same seed gives the same bed bit for bit (docs/model.md section 8), so the
   default is ``k = 0`` and a floor of 1e-9 (round-off of the measurement only).  Any larger
   change is a change of behaviour of the kernels and fails, naming the metric.  After an
   *intended* change of the kernels (one that should keep the statistics), ``--sdbd-statistical``

@@ -5,9 +5,9 @@
            bodies with SDBD beds on the same base, a short LIGGGHTS stiffness series for spheres, a
            small DEM-toward-SDBD sweep, refused unstable settings, cheap extreme cases.
 ``medium`` quick plus larger DEM beds, the LIGGGHTS stiffness series to 10¹⁰ Pa, a wider sweep.
-``full``   the whole issue: SDBD ≥ 10⁴ (up to 10⁵) bodies per scene with size series, DEM as large
+``full``   everything: SDBD ≥ 10⁴ (up to 10⁵) bodies per scene with size series, DEM as large
            as a few-hour budget allows, E = 10⁶…10¹⁰ Pa in both engines, the full sweep (LIGGGHTS), all extremes
-           at the sizes of the issue (1:50, aspect 50, 2 000-sphere agglomerates, 10⁷ spheres).
+           at their full sizes (1:50, aspect 50, 2 000-sphere agglomerates, 10⁷ spheres).
 ``tiny``   two SDBD tasks for the tests (seconds).
 
 Every suite uses fixed seeds (listed in the report); a task is identified by its ``id``.
@@ -21,7 +21,7 @@ __all__ = ["SUITES", "get_suite", "SCENES"]
 SEED = 1
 DEM_SEED = 11
 
-#: the scenes of the issue: name -> (components, SDBD base length for 10⁴ bodies)
+#: the validation scenes: name -> (components, SDBD base length for 10⁴ bodies)
 SCENES = {
     "sphere-mono": ([{"shape": "sphere"}], 20.0),
     "sphere-poly20": ([{"shape": "sphere", "size": "uniform:0.2"}], 20.0),
