@@ -5,7 +5,7 @@
 The bed is a jittered FCC (nearest-neighbour distance d, jitter ±0.005 d, so DEM-like overlaps
 up to ~1 % of d) on a periodic base with an open top: 4·NX·NY·NZ spheres (default 10⁶).
 Prints one row per metric: wall seconds and the process's peak RSS so far (MB). Target:
-all metrics in <= 60 s and <= 4 GB on the project machine (2 cores, 24 GB).
+all metrics in <= 60 s and <= 4 GB on a 2-core, 24 GB machine.
 """
 
 from __future__ import annotations
