@@ -641,7 +641,7 @@ def _duplicate_recorded(p, box, per, rmax) -> int:
 
 
 def _check_recorded(p, X, R, B, Y, YF, FR, W, box, per, contact_tol, overlap_bound) -> int:
-    """Number of engine-recorded support contacts that do not touch (measured here)."""
+    """Number of engine-recorded support contacts that do not touch (gaps measured by this module)."""
     kind = np.asarray(p.contact_kind)
     if len(kind) == 0:
         return 0
