@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from .deposit import deposit
+from .io.atomic import atomic_path, atomic_write_text
 from .scene import Component, Scene
 from .templates import parse_shape
 
@@ -23,6 +24,11 @@ def demo_scene(count: int = 4000, seed: int = 1) -> Scene:
     """Rods of three touching spheres mixed 1:1 (by number) with spheres, periodic 16 × 16 base."""
     comps = [Component(parse_shape("rod:3"), 0.5), Component(parse_shape("sphere"), 0.5)]
     return Scene.periodic_box(comps, count, (16.0, 16.0), seed=seed)
+
+
+def _save_figure(fig, path: Path) -> None:
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
 
 
 def _pictures(packing, out: Path, profile, rdf) -> list[tuple[str, str]]:
@@ -49,7 +55,7 @@ def _pictures(packing, out: Path, profile, rdf) -> list[tuple[str, str]]:
     ax.set_ylabel("z / d")
     ax.set_title("side view of a 3 d thick slice (colour: template)")
     fig.tight_layout()
-    fig.savefig(out / "side_view.png", dpi=110)
+    _save_figure(fig, out / "side_view.png")
     plt.close(fig)
     pics.append(("Side view", "side_view.png"))
     fig, ax = plt.subplots(figsize=(5, 4))
@@ -58,7 +64,7 @@ def _pictures(packing, out: Path, profile, rdf) -> list[tuple[str, str]]:
     ax.set_ylabel("z / d")
     ax.set_title("packing fraction profile")
     fig.tight_layout()
-    fig.savefig(out / "phi_profile.png", dpi=110)
+    _save_figure(fig, out / "phi_profile.png")
     plt.close(fig)
     pics.append(("Packing fraction profile", "phi_profile.png"))
     if rdf is not None:
@@ -69,7 +75,7 @@ def _pictures(packing, out: Path, profile, rdf) -> list[tuple[str, str]]:
         ax.set_ylabel("g(r)")
         ax.set_title("radial distribution of sphere centres (bulk)")
         fig.tight_layout()
-        fig.savefig(out / "rdf.png", dpi=110)
+        _save_figure(fig, out / "rdf.png")
         plt.close(fig)
         pics.append(("Radial distribution function", "rdf.png"))
     return pics
@@ -92,7 +98,7 @@ def run_demo(out: Path, count: int = 4000, seed: int = 1, quiet: bool = False) -
     m = measure(packing, rdf=True)
     profile = PhiProfile().compute(packing)
     rdf = (np.asarray(m.arrays["rdf_r"]), np.asarray(m.arrays["rdf_g"])) if "rdf_r" in m.arrays else None
-    (out / "measurement.json").write_text(m.to_json(indent=1))
+    atomic_write_text(out / "measurement.json", m.to_json(indent=1))
     pics = _pictures(packing, out, profile, rdf)
     counters = packing.meta["counters"]
     lines = [
@@ -113,7 +119,7 @@ def run_demo(out: Path, count: int = 4000, seed: int = 1, quiet: bool = False) -
     ]
     for title, fname in pics:
         lines += [f"## {title}", "", f"![{title}]({fname})", ""]
-    (out / "report.md").write_text("\n".join(lines))
+    atomic_write_text(out / "report.md", "\n".join(lines))
     if not quiet:
         print("\n".join(lines[:14]))
         print(f"wrote {out / 'bed.npz'}, {out / 'bed.vtu'}, {out / 'report.md'}")

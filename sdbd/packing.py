@@ -7,10 +7,13 @@ from __future__ import annotations
 
 import json
 import os
+import zipfile
+import zlib
 from typing import Any, Sequence
 
 import numpy as np
 
+from .io.atomic import atomic_open
 from .templates import Template
 
 __all__ = ["Packing", "load"]
@@ -210,17 +213,53 @@ class Packing:
         d.update(templates_to_csr(self._templates))
         return d
 
-    def save(self, path: str | os.PathLike) -> None:
-        """Write the ``.npz`` file (compressed)."""
-        np.savez_compressed(path, **self.to_arrays())
+    def save(self, path: str | os.PathLike, *, compress: bool = False) -> None:
+        """Write the ``.npz`` file, atomically.
+
+        The file is written to a temporary file in the same directory and renamed onto
+        ``path`` when complete, so an interrupted save leaves any previous file intact.
+
+        Parameters
+        ----------
+        path : str or PathLike
+            Output file (``.npz``).
+        compress : bool, default False
+            Deflate the arrays (``np.savez_compressed``): about 2-3x smaller and several times
+            slower to write and read. :meth:`load` reads both.
+        """
+        savez = np.savez_compressed if compress else np.savez
+        with atomic_open(path, "wb") as fh:
+            savez(fh, **self.to_arrays())
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> "Packing":
-        with np.load(path, allow_pickle=False) as f:
-            missing = [k for k in _REQUIRED if k not in f.files]
-            if missing:
-                raise ValueError(f"{os.fspath(path)} is not a packing file: missing keys {missing}")
-            d = {k: f[k] for k in f.files}
+        """Read a file written by :meth:`save` (compressed or not).
+
+        Raises
+        ------
+        FileNotFoundError
+            No such file.
+        ValueError
+            The file is not a complete packing file (truncated, not an ``.npz``, a key
+            missing, inconsistent arrays); the message names the file and the problem.
+        """
+        name = os.fspath(path)
+        try:
+            with np.load(path, allow_pickle=False) as f:
+                missing = [k for k in _REQUIRED if k not in f.files]
+                if missing:
+                    raise ValueError(f"not a packing file: missing keys {missing}")
+                d = {k: f[k] for k in f.files}
+            return cls._from_arrays(d)
+        except (FileNotFoundError, IsADirectoryError, PermissionError):
+            raise
+        except (zipfile.BadZipFile, zlib.error, EOFError, OSError) as exc:
+            raise ValueError(f"{name}: not a complete .npz file (truncated or damaged: {exc})") from None
+        except (ValueError, TypeError, KeyError) as exc:
+            raise ValueError(f"{name}: {exc}") from None
+
+    @classmethod
+    def _from_arrays(cls, d: dict[str, np.ndarray]) -> "Packing":
         templates = []
         if "template_json" in d:
             templates = [Template.from_dict(t) for t in json.loads(str(d["template_json"]))]

@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from .atomic import atomic_open
 from .lammps import _packing_arrays
 
 __all__ = ["write_csv", "CSV_HEADER"]
@@ -37,7 +38,7 @@ def write_csv(packing: Any, path: str | os.PathLike) -> Path:
     """
     a = _packing_arrays(packing)
     path = Path(path)
-    with open(path, "w", newline="") as fh:
+    with atomic_open(path, "w", newline="") as fh:
         fh.write(CSV_HEADER + "\n")
         for b, t, (x, y, z), r in zip(
             a["body"].tolist(), a["template"].tolist(), a["centers"].tolist(), a["radii"].tolist()

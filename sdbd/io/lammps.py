@@ -8,6 +8,8 @@ from typing import Any
 
 import numpy as np
 
+from .atomic import atomic_open
+
 __all__ = ["write_lammps_dump"]
 
 
@@ -86,7 +88,7 @@ def write_lammps_dump(packing: Any, path: str | os.PathLike, timestep: int = 0) 
         z_hi = z_lo + 1.0
     bx = ["pp" if p else "ff" for p in a["periodic"]]
     path = Path(path)
-    with open(path, "w") as fh:
+    with atomic_open(path, "w") as fh:
         fh.write(f"ITEM: TIMESTEP\n{int(timestep)}\n")
         fh.write(f"ITEM: NUMBER OF ATOMS\n{m}\n")
         fh.write(f"ITEM: BOX BOUNDS {bx[0]} {bx[1]} ff\n")

@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from .atomic import atomic_path
 from .lammps import _packing_arrays
 
 __all__ = ["write_vtk"]
@@ -59,5 +60,6 @@ def write_vtk(packing: Any, path: str | os.PathLike, file_format: str | None = N
             "template": np.ascontiguousarray(a["template"], dtype=np.int64),
         },
     )
-    mesh.write(path, file_format=file_format)
+    with atomic_path(path) as tmp:
+        mesh.write(tmp, file_format=file_format)
     return path
