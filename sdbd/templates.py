@@ -441,11 +441,50 @@ def _validate_arrays(centers: Any, radii: Any) -> tuple[np.ndarray, np.ndarray]:
     if np.any(r <= 0):
         bad = int(np.argwhere(r <= 0)[0, 0])
         raise ValueError(f"template radii must be > 0, sphere {bad} has radius {r[bad]!r}")
+    inside = contained_spheres(c, r)
+    if len(inside):
+        raise ValueError(f"template has {_describe_contained(inside, lambda k: f'sphere {k}')}")
     return c, r
 
 
-def _extent(centers: np.ndarray, radii: np.ndarray) -> float:
-    """``max_{i,j} |r_i - r_j| + a_i + a_j`` (i = j included), chunked to bound memory."""
+def _describe_contained(pairs: np.ndarray, label) -> str:
+    """``"2 spheres inside others: sphere 3 inside sphere 0, ..."`` (the first five pairs)."""
+    shown = ", ".join(f"{label(int(b))} inside {label(int(a))}" for a, b in pairs[:5])
+    more = f" and {len(pairs) - 5} more" if len(pairs) > 5 else ""
+    return (f"{len(pairs)} duplicated or contained sphere(s) (a sphere inside another adds nothing "
+            f"to the shape and makes a double pivot): {shown}{more}")
+
+
+def contained_spheres(centers: np.ndarray, radii: np.ndarray) -> np.ndarray:
+    """Pairs ``(outer, inner)`` of spheres where sphere ``inner`` lies inside sphere ``outer``
+    (``|c_outer - c_inner| + a_inner <= a_outer``), duplicates and coincident spheres included.
+
+    Such a sphere adds nothing to the body's shape but is a second pivot at one place, which
+    the model cannot handle (two contacts that are one). Shape ``(P, 2)``, ``outer < inner``
+    for equal spheres, sorted.
+    """
+    m = len(radii)
+    if m < 2:
+        return np.zeros((0, 2), dtype=np.int64)
+    from scipy.spatial import cKDTree
+
+    reach = float(radii.max() - radii.min())
+    cand = cKDTree(centers).query_pairs(r=reach, output_type="ndarray").astype(np.int64).reshape(-1, 2)
+    if len(cand) == 0:
+        return np.zeros((0, 2), dtype=np.int64)
+    i, j = cand[:, 0], cand[:, 1]
+    # the larger sphere first (the lower index among equal ones)
+    swap = (radii[j] > radii[i]) | ((radii[j] == radii[i]) & (j < i))
+    outer = np.where(swap, j, i)
+    inner = np.where(swap, i, j)
+    d = np.linalg.norm(centers[outer] - centers[inner], axis=1)
+    keep = d + radii[inner] <= radii[outer]
+    out = np.column_stack([outer[keep], inner[keep]])
+    return out[np.lexsort((out[:, 1], out[:, 0]))]
+
+
+def _pair_extent(centers: np.ndarray, radii: np.ndarray) -> float:
+    """``max_{i,j} |c_i - c_j| + a_i + a_j`` (i = j included) over all pairs, chunked."""
     best = 2.0 * float(radii.max())
     m = len(radii)
     chunk = max(1, 250_000 // max(m, 1))
@@ -453,6 +492,39 @@ def _extent(centers: np.ndarray, radii: np.ndarray) -> float:
         d = np.linalg.norm(centers[s : s + chunk, None, :] - centers[None, :, :], axis=2)
         best = max(best, float((d + radii[s : s + chunk, None] + radii[None, :]).max()))
     return best
+
+
+def _support_spheres(centers: np.ndarray, radii: np.ndarray) -> np.ndarray:
+    """Indices of the spheres that can be farthest out in some direction.
+
+    The pair realising the extent is a pair of spheres each farthest out (largest
+    ``c · u + a``) in opposite directions ``±u``, and such a sphere can be taken among the
+    vertices of the convex hull of the points ``(c, a)`` (in 3D when all radii are equal).
+    The hull is taken in the affine span of the points, so that collinear and coplanar
+    bodies work; should qhull fail, every sphere is returned.
+    """
+    from scipy.spatial import ConvexHull, QhullError
+
+    pts = centers if np.all(radii == radii[0]) else np.column_stack([centers, radii])
+    x = pts - pts.mean(axis=0)
+    _, sv, vt = np.linalg.svd(x, full_matrices=False)
+    rank = int(np.sum(sv > 1e-12 * sv[0])) if sv[0] > 0 else 0
+    if rank <= 1:
+        t = x @ vt[0]
+        return np.unique([int(np.argmin(t)), int(np.argmax(t))])
+    try:
+        return np.sort(ConvexHull(x @ vt[:rank].T).vertices)
+    except QhullError:
+        return np.arange(len(radii))
+
+
+def _extent(centers: np.ndarray, radii: np.ndarray) -> float:
+    """``max_{i,j} |c_i - c_j| + a_i + a_j`` (i = j included): all pairs of a small template,
+    the pairs of its hull spheres (:func:`_support_spheres`) of a large one."""
+    if len(radii) <= 256:
+        return _pair_extent(centers, radii)
+    idx = _support_spheres(centers, radii)
+    return _pair_extent(centers[idx], radii[idx])
 
 
 class Template:
@@ -502,6 +574,7 @@ class Template:
         "_method",
         "_bounding_radius",
         "_extent",
+        "_pending",
     )
 
     def __init__(
@@ -525,8 +598,25 @@ class Template:
             raise ValueError(f"n_samples must be >= 1, got {n_samples}")
         if replicates < 2:
             raise ValueError(f"replicates must be >= 2 to estimate an error, got {replicates}")
-        props = _union_mass_properties(c, r, n_samples, replicates, int(qmc_seed))
-        self._set(c - props["com"], r, name, props)
+        # the cheap, translation-invariant geometry now (fit checks need only it); the mass
+        # properties, and the centres re-centred on the centre of mass, on first use
+        self._radii = _readonly(r)
+        self._name = name
+        self._extent = _extent(c, r)
+        self._pending = (c, n_samples, replicates, int(qmc_seed))
+
+    @property
+    def mass_properties_known(self) -> bool:
+        """False until the mass properties (and the re-centred :attr:`centers`) are computed,
+        on the first access of any of them (seconds for templates of thousands of spheres)."""
+        return self._pending is None
+
+    def _resolve(self) -> None:
+        if self._pending is None:
+            return
+        c, n_samples, replicates, qmc_seed = self._pending
+        props = _union_mass_properties(c, self._radii, n_samples, replicates, qmc_seed)
+        self._set(c - props["com"], self._radii, self._name, props, extent=self._extent)
 
     # construction without recomputation (scaled, from_dict)
     @classmethod
@@ -535,7 +625,7 @@ class Template:
         obj._set(np.asarray(centers, dtype=float), np.asarray(radii, dtype=float), name, props)
         return obj
 
-    def _set(self, centers, radii, name, props) -> None:
+    def _set(self, centers, radii, name, props, extent: float | None = None) -> None:
         self._centers = _readonly(centers)
         self._radii = _readonly(radii)
         self._name = str(name)
@@ -548,12 +638,14 @@ class Template:
         self._bounding_radius = float(
             (np.linalg.norm(self._centers, axis=1) + self._radii).max()
         )
-        self._extent = _extent(self._centers, self._radii)
+        self._extent = _extent(self._centers, self._radii) if extent is None else extent
+        self._pending = None
 
     # ---- read-only properties -------------------------------------------------------------
     @property
     def centers(self) -> np.ndarray:
         """Sphere centres relative to the union centre of mass, shape (m, 3), length."""
+        self._resolve()
         return self._centers
 
     @property
@@ -569,11 +661,13 @@ class Template:
     @property
     def volume(self) -> float:
         """Volume of the union of the spheres, length³."""
+        self._resolve()
         return self._volume
 
     @property
     def volume_error(self) -> float:
         """One standard error of :attr:`volume` (0 where exact), length³."""
+        self._resolve()
         return self._volume_error
 
     @property
@@ -581,18 +675,21 @@ class Template:
         """Standard error of the centre of mass (norm over the three components; 0 where
         exact), length.  The stored centres are re-centred on the estimate, so the true centre
         of mass lies within about this distance of the origin."""
+        self._resolve()
         return self._com_error
 
     @property
     def inertia(self) -> np.ndarray:
         """Inertia tensor of the union about its centre of mass, per unit density,
         shape (3, 3), length⁵."""
+        self._resolve()
         return self._inertia
 
     @property
     def bounding_radius(self) -> float:
         """``max_i |r_i| + a_i``: radius of the smallest origin-centred ball holding the body,
         length."""
+        self._resolve()
         return self._bounding_radius
 
     @property
@@ -633,6 +730,7 @@ class Template:
             raise ValueError(f"scale factor must be a number, got {factor!r}") from None
         if not math.isfinite(f) or f <= 0:
             raise ValueError(f"scale factor must be finite and > 0, got {factor!r}")
+        self._resolve()
         props = dict(
             volume=self._volume * f**3,
             volume_error=self._volume_error * f**3,
@@ -653,6 +751,7 @@ class Template:
             ``volume_error``, ``com_error``, ``inertia`` (3 lists of 3), ``inertia_error``,
             ``method``.
         """
+        self._resolve()
         return {
             "name": self._name,
             "centers": self._centers.tolist(),
@@ -719,8 +818,9 @@ class Template:
         """
         path = Path(path)
         rows: list[list[str]] = []
+        lines: list[int] = []  # the file line of each row, for the messages
         with open(path, newline="") as fh:
-            for line in fh:
+            for lineno, line in enumerate(fh, start=1):
                 s = line.strip()
                 if not s or s.startswith("#"):
                     continue
@@ -728,6 +828,7 @@ class Template:
                     rows.append([f.strip() for f in next(_csv.reader([s]))])
                 else:
                     rows.append(s.split())
+                lines.append(lineno)
         if not rows:
             raise ValueError(f"{path}: empty template file (no x,y,z,r rows)")
         cols = [0, 1, 2, 3]
@@ -740,6 +841,7 @@ class Template:
             except ValueError:
                 return False
 
+        width = 4
         if not all(_isnum(x) for x in header):
             names = [h.strip().lower() for h in header]
             if "radius" in names and "r" not in names:
@@ -750,20 +852,26 @@ class Template:
                     f"{path}: header {header!r} lacks column(s) {missing}; expected x,y,z,r"
                 )
             cols = [names.index(k) for k in ("x", "y", "z", "r")]
-            rows = rows[1:]
+            width = len(header)
+            rows, lines = rows[1:], lines[1:]
             if not rows:
                 raise ValueError(f"{path}: empty template file (header only)")
         data = np.empty((len(rows), 4))
         for n, row in enumerate(rows):
+            what = "four numbers x,y,z,r" if width == 4 else f"{width} fields as in the header"
+            if len(row) != width:
+                raise ValueError(f"{path}: line {lines[n]} {row!r} has {len(row)} fields, expected {what}")
             try:
                 data[n] = [float(row[k]) for k in cols]
-            except (IndexError, ValueError):
-                raise ValueError(
-                    f"{path}: row {n + 1} {row!r} is not four numbers x,y,z,r"
-                ) from None
+            except ValueError:
+                raise ValueError(f"{path}: line {lines[n]} {row!r} is not {what}") from None
+        inside = contained_spheres(data[:, :3], data[:, 3]) if np.all(np.isfinite(data)) else np.zeros((0, 2))
+        if len(inside):
+            raise ValueError(f"{path}: {_describe_contained(inside, lambda k: f'line {lines[k]}')}")
         return cls(data[:, :3], data[:, 3], path.stem if name is None else name, **kwargs)
 
     def __repr__(self) -> str:
+        self._resolve()
         err = "" if self._volume_error == 0 else f" ± {self._volume_error:.2g}"
         return (
             f"Template(name={self._name!r}, n_spheres={self.n_spheres}, "

@@ -14,6 +14,7 @@ from scipy import integrate
 from sdbd import templates as T
 from sdbd.templates import (
     Template,
+    contained_spheres,
     agglomerate,
     cube,
     parse_shape,
@@ -152,10 +153,17 @@ def test_two_unequal_spheres_volume_com_inertia():
 
 
 def test_sphere_inside_sphere():
-    t = Template([[0.0, 0, 0], [0.2, 0.1, 0]], [1.0, 0.3])
-    assert t.volume == pytest.approx(BALL, rel=1e-14)
-    np.testing.assert_allclose(t.centers[0], 0, atol=1e-15)
-    np.testing.assert_allclose(t.inertia, 0.4 * BALL * np.eye(3), rtol=1e-13)
+    # the union's mass properties are right, but a template refuses the inner sphere (a
+    # second pivot at one place)
+    from sdbd.templates import _union_mass_properties
+
+    c, r = np.array([[0.0, 0, 0], [0.2, 0.1, 0]]), np.array([1.0, 0.3])
+    props = _union_mass_properties(c, r, 1 << 12, 2, 0)
+    assert props["volume"] == pytest.approx(BALL, rel=1e-14)
+    np.testing.assert_allclose(props["com"], 0, atol=1e-15)
+    np.testing.assert_allclose(props["inertia"], 0.4 * BALL * np.eye(3), rtol=1e-13)
+    with pytest.raises(ValueError, match="sphere 1 inside sphere 0"):
+        Template(c, r)
 
 
 def test_non_overlapping_rod_sum_formula():
@@ -214,6 +222,10 @@ def test_pairwise_only_aggregates_against_ray_integration(geom):
     c, r = geom
     triple, any_overlap = _pairwise_triple(c, r)
     assume(any_overlap and not triple)
+    if len(contained_spheres(c, r)):  # a nested chain: refused, not measured
+        with pytest.raises(ValueError, match="inside sphere"):
+            Template(c, r)
+        return
     t = Template(c, r)
     assert t.volume_error == 0.0  # exact path
     V, g, I = ref_properties(c, r, n=400)
@@ -366,9 +378,8 @@ def test_bounding_radius_and_extent():
     assert t.extent == pytest.approx(3.0)
     t = Template([[0, 0, 0], [1, 0, 0]], [1.0, 0.1])
     assert t.extent == pytest.approx(2.1)  # the small sphere sticks out by 0.1
-    t = Template([[0, 0, 0], [0.5, 0, 0]], [1.0, 0.1])
-    assert t.extent == pytest.approx(2.0)  # the small sphere is inside the big one
-    assert t.bounding_radius == pytest.approx(1.0 + np.linalg.norm(t.centers[0]))
+    with pytest.raises(ValueError, match="sphere 1 inside sphere 0"):
+        Template([[0, 0, 0], [0.5, 0, 0]], [1.0, 0.1])  # the small sphere is inside the big one
 
 
 def test_scaled():
@@ -421,7 +432,7 @@ def test_from_csv(tmp_path):
     with pytest.raises(ValueError, match="lacks column"):
         Template.from_csv(bad)
     bad.write_text("0,0,0,1\n0,0\n")
-    with pytest.raises(ValueError, match="row 2"):
+    with pytest.raises(ValueError, match="line 2"):
         Template.from_csv(bad)
     bad.write_text("\n# nothing\n")
     with pytest.raises(ValueError, match="empty"):
