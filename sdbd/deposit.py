@@ -260,7 +260,8 @@ def _run_kernel(scene: Scene, state: _State, progress: Callable[[int, int], None
         elif status == loop.ST_FELL_OUT:
             raise DepositionError(f"body {k} fell below everything: the scene has nothing to stop it there")
         elif status == loop.ST_NO_FIT:
-            raise DepositionError(f"body {k} does not fit in the container in any of 100000 random placements")
+            raise DepositionError(f"body {k}: none of 100000 random drop positions clears the side walls "
+                                  f"and fixed spheres; widen the container")
         elif status == loop.ST_TOO_MANY_CONTACTS:
             raise DepositionError(f"body {k} has more than 4096 simultaneous contacts")
         else:  # pragma: no cover - a status the kernel does not produce
@@ -268,7 +269,8 @@ def _run_kernel(scene: Scene, state: _State, progress: Callable[[int, int], None
 
 
 def deposit(scene: Scene, *, progress: Callable[[int, int], None] | None = None, chunk: int = 20000,
-            drop_xy=None, drop_orientations=None, fast_path: bool | None = None) -> Packing:
+            drop_xy=None, drop_orientations=None, fast_path: bool | None = None,
+            memory_limit: float | None = None) -> Packing:
     """Deposit ``scene.count`` bodies by steepest descent ballistic deposition.
 
     Parameters
@@ -290,6 +292,9 @@ def deposit(scene: Scene, *, progress: Callable[[int, int], None] | None = None,
         every body is one sphere and every wall is a horizontal floor). It gives the same sphere
         centres, radii and contacts bit for bit as the general kernel (``False``), faster and in
         less memory; a sphere's orientation is then reported as the identity.
+    memory_limit : float, optional
+        Bytes the run may use; the scene is refused up front when its estimate
+        (:meth:`Scene.memory_estimate`) is larger. Default: :func:`sdbd.scene.default_memory_limit`.
 
     Returns
     -------
@@ -300,6 +305,7 @@ def deposit(scene: Scene, *, progress: Callable[[int, int], None] | None = None,
         raise TypeError(f"deposit() needs a sdbd.Scene, got {type(scene).__name__}")
     if chunk < 1:
         raise ValueError("chunk must be >= 1")
+    scene.check_memory(memory_limit)
     given_xy = _given(drop_xy, 2, scene.count, "drop_xy")
     given_q = _given(drop_orientations, 4, scene.count, "drop_orientations")
     if len(given_q):

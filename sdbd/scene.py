@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import os
 from dataclasses import dataclass, field
 from typing import Iterable, Sequence
 
@@ -25,6 +26,8 @@ __all__ = [
     "Scene",
     "rough_floor",
     "cylinder_spheres",
+    "default_memory_limit",
+    "parse_bytes",
 ]
 
 
@@ -294,6 +297,60 @@ def cylinder_spheres(radius: float, height: float, center: Sequence[float] = (0.
 
 
 _CONTAINERS = ("periodic", "box", "cylinder", "custom")
+#: random drop positions the engine tries per body before it gives up (sdbd/_kernels)
+DROP_TRIES = 100_000
+#: below this free fraction of the base, all DROP_TRIES drops of a body miss with probability > 1e-3
+_MIN_DROP_FRACTION = 7e-5
+#: fraction of the available memory a scene may use unless a limit is given
+MEMORY_FRACTION = 0.8
+
+
+def _gb(n: float) -> str:
+    return f"{n / 1e9:.3g} GB" if n >= 1e8 else f"{n / 1e6:.3g} MB"
+
+
+def _n(k: int) -> str:
+    return f"{k:,}" if k < 10**12 else f"{float(k):.3g}"
+
+
+def default_memory_limit() -> tuple[float, str]:
+    """The memory limit in bytes and where it comes from: ``SDBD_MEMORY_LIMIT`` (bytes, or with
+    a suffix K, M, G) when set, else :data:`MEMORY_FRACTION` of the available memory
+    (``MemAvailable`` of ``/proc/meminfo``, else the physical memory)."""
+    env = os.environ.get("SDBD_MEMORY_LIMIT")
+    if env:
+        return parse_bytes(env, "SDBD_MEMORY_LIMIT"), "SDBD_MEMORY_LIMIT"
+    avail = None
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    avail = int(line.split()[1]) * 1024
+                    break
+    except OSError:
+        pass
+    if avail is None:
+        try:
+            avail = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+        except (ValueError, OSError, AttributeError):  # pragma: no cover - exotic platforms
+            return math.inf, "unknown available memory"
+    return MEMORY_FRACTION * avail, f"{MEMORY_FRACTION:.0%} of the available {_gb(avail)}"
+
+
+def parse_bytes(text: str, what: str = "memory limit") -> float:
+    """``"8G"``, ``"500M"``, ``"1e9"`` -> bytes (K, M, G, T are powers of 1000)."""
+    t = str(text).strip().upper().rstrip("B")
+    factor = 1.0
+    if t and t[-1] in "KMGT":
+        factor = 1000.0 ** ("KMGT".index(t[-1]) + 1)
+        t = t[:-1]
+    try:
+        v = float(t) * factor
+    except ValueError:
+        raise ValueError(f"{what} {text!r} is not a number of bytes (e.g. 8G, 500M)") from None
+    if not (math.isfinite(v) and v > 0):
+        raise ValueError(f"{what} {text!r} must be a positive number of bytes")
+    return v
 _GUARD_POLICIES = ("redrop", "freeze", "error")
 
 
@@ -445,6 +502,12 @@ class Scene:
 
     def _check_fits(self):
         lx, ly = self.base
+        for w in self.walls:
+            across = [a for a in (0, 1) if self.periodic[a] and w.normal[a] != 0.0]
+            if across:
+                raise ValueError(
+                    f"wall {w.as_row()} crosses the periodic axis {'xy'[across[0]]}: a plane whose normal has an "
+                    f"{'xy'[across[0]]} component is not periodic in {'xy'[across[0]]}; make that axis non-periodic")
         for c in self._components:
             size = c.template.extent * c.size.max_scale
             for axis, (per, length) in enumerate(zip(self.periodic, (lx, ly))):
@@ -452,9 +515,106 @@ class Scene:
                     raise ValueError(
                         f"template {c.template.name!r} (extent {size:.6g}) is wider than the periodic "
                         f"base length {'xy'[axis]} = {length:.6g}")
+            self._check_drop_area(c)
         if not self.floor and not self.walls and len(self.fixed_radii) == 0:
             raise ValueError("the scene has no floor, no walls and no fixed spheres: bodies would fall forever")
 
+    def _check_drop_area(self, c: "Component") -> None:
+        """Refuse a box or cylinder in which random drops would almost never clear the walls.
+
+        A body is dropped at a uniformly random point of the base (the cylinder's bounding
+        square) and redrawn, up to :data:`DROP_TRIES` times, while it cuts a side wall. Its
+        largest sphere must then lie in the base inset by its radius ``a``, so a drop succeeds
+        with probability at most ``p = (inset area) / (base area)``; below ``7e-5`` all the
+        tries of one body fail with probability above ``1e-3``.
+        """
+        a = float(c.template.radii.max()) * c.size.min_scale
+        lx, ly = self.base
+        if self.container == "box":
+            free = max(0.0, lx - 2 * a) * max(0.0, ly - 2 * a) / (lx * ly)
+            where = f"a {lx:.6g} x {ly:.6g} box"
+        elif self.container == "cylinder" and self.cylinder is not None:
+            r = self.cylinder[2]
+            free = math.pi * max(0.0, r - a) ** 2 / (4 * r * r)
+            where = f"a cylinder of radius {r:.6g}"
+        else:
+            return
+        name = c.template.name
+        if free == 0.0:
+            raise ValueError(f"template {name!r} does not fit in {where}: its largest sphere has radius {a:.6g}")
+        if free < _MIN_DROP_FRACTION:
+            raise ValueError(
+                f"template {name!r} fits in {where}, but only a fraction {free:.2g} of the base is free for its "
+                f"largest sphere (radius {a:.6g}): random drops ({DROP_TRIES} per body) would almost surely miss; "
+                f"widen the container")
+
+    def memory_estimate(self) -> dict:
+        """Bytes the SDBD engine will hold for this scene, estimated before anything is allocated.
+
+        The engine's sphere buffers, its search grid (cells of twice the largest radius over the
+        base, up to a first guess of the bed height from an upper bound of the body volume) and
+        its per-body arrays, plus the :class:`~sdbd.Packing` built from them. An estimate from
+        above for ordinary scenes (the grid grows upward when the bed is higher than guessed).
+
+        Returns
+        -------
+        dict
+            ``bytes`` (int, the total), ``spheres``, ``bodies``, ``grid_cells`` (counts).
+        """
+        comps = self._components
+        sizes = [float(np.sum(c.template.radii ** 3)) * c.size.max_scale ** 3 for c in comps]
+        sphere_volume = 4.0 / 3.0 * math.pi * float(np.dot(self.fractions, sizes))  # >= body volume
+        spheres = len(self.fixed_radii) + math.ceil(self.count * float(np.dot(
+            self.fractions, [c.template.n_spheres for c in comps])))
+        fr = self.fixed_radii
+        rmax = max([float(c.template.radii.max()) * c.size.max_scale for c in comps]
+                   + ([float(fr.max())] if len(fr) else []))
+        h = 2.0 * rmax
+        lx, ly = self.base
+
+        def cells(length, periodic):
+            return max(1, math.floor(length / h)) if periodic else max(1, math.ceil(length / h) + 2)
+
+        single = all(c.template.n_spheres == 1 for c in comps) and all(
+            w.normal == (0.0, 0.0, 1.0) for w in self.walls)
+        height = self.count * sphere_volume / ((0.5 if single else 0.3) * lx * ly) + 6 * h
+        nx, ny = cells(lx, self.periodic[0]), cells(ly, self.periodic[1])
+        nz = max(4, math.ceil(height / h))
+        grid_cells = nx * ny * nz
+        per_sphere, per_body = (44, 80) if single else (76, 200)
+        total = per_sphere * spheres + per_body * self.count + 4 * grid_cells + 8 * nx * ny
+        return {"bytes": int(total), "spheres": int(spheres), "bodies": self.count, "grid_cells": int(grid_cells)}
+
+    def check_memory(self, limit: float | None = None) -> int:
+        """Refuse the scene if :meth:`memory_estimate` exceeds ``limit`` bytes.
+
+        Parameters
+        ----------
+        limit : float, optional
+            Bytes. Default: :func:`default_memory_limit` (a fraction of the available memory,
+            or the environment variable ``SDBD_MEMORY_LIMIT``).
+
+        Returns
+        -------
+        int
+            The estimate, bytes.
+
+        Raises
+        ------
+        MemoryError
+            With the estimate and the limit, before anything is allocated.
+        """
+        est = self.memory_estimate()
+        how = "given"
+        if limit is None:
+            limit, how = default_memory_limit()
+        if not (isinstance(limit, (int, float)) and math.isfinite(limit) and limit > 0):
+            raise ValueError(f"memory limit must be a positive number of bytes, got {limit!r}")
+        if est["bytes"] > limit:
+            raise MemoryError(
+                f"the scene needs about {_gb(est['bytes'])} ({_n(est['spheres'])} spheres, {_n(est['bodies'])} bodies, "
+                f"a search grid of {_n(est['grid_cells'])} cells), more than the memory limit {_gb(limit)} ({how})")
+        return est["bytes"]
     # ---------------------------------------------------------------------- constructors
     @classmethod
     def periodic_box(cls, components, count: int, base=(20.0, 20.0), **kw) -> "Scene":

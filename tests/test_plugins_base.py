@@ -243,7 +243,7 @@ def test_material_options_appear_only_when_needed():
 
 
 def test_inclined_walls_are_refused_by_the_exporters():
-    sc = Scene(parse_shape("sphere"), 10, (6.0, 6.0), periodic=(True, True), walls=[Wall.inclined(20, 1.0)])
+    sc = Scene(parse_shape("sphere"), 10, (6.0, 6.0), periodic=(False, True), walls=[Wall.inclined(20, 1.0)])
     with pytest.raises(EngineError, match="not axis-aligned"):
         build_deck(sc)
     with pytest.raises(EngineError, match="not axis-aligned"):
