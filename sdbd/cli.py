@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 import time
 from pathlib import Path
@@ -47,16 +48,33 @@ def _finite_float(text: str) -> float:
     return v
 
 
+def _positive_float(text: str) -> float:
+    v = _finite_float(text)
+    if v <= 0:
+        raise argparse.ArgumentTypeError(f"{text!r} must be > 0")
+    return v
+
+
+def _bytes(text: str) -> float:
+    from .scene import parse_bytes
+
+    try:
+        return parse_bytes(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
 def _add_scene_options(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("particles")
     g.add_argument("--shape", action="append", metavar="SHAPE[@FRACTION]",
                    help="template: sphere, rod:K[:S], spiky:N, cube:N, tetrapod:K, agglomerate:K[:SEED], or "
                         "a CSV file of x,y,z,r; repeat for a mixture, with @FRACTION the number fraction "
-                        "(default: sphere)")
+                        "(fractions given for every shape and summing to 1, or for none: equal parts; "
+                        "default: sphere)")
     g.add_argument("--size", action="append", metavar="DIST",
                    help="size distribution per shape (in --shape order, or one for all): fixed, uniform:W, "
                         "lognormal:SIGMA")
-    g.add_argument("--diameter", type=_finite_float, default=1.0, help="sphere diameter of the built-in shapes")
+    g.add_argument("--diameter", type=_positive_float, default=1.0, help="sphere diameter of the built-in shapes")
     g.add_argument("--count", type=_positive_int, required=True, help="number of bodies")
     g.add_argument("--seed", type=_positive_int, default=0)
     c = p.add_argument_group("container")
@@ -104,14 +122,27 @@ def scene_from_args(args: argparse.Namespace) -> Scene:
         raise CLIError(f"{len(sizes)} --size options for {len(shapes)} --shape options: give one, or one per shape")
     if len(sizes) == 1:
         sizes = sizes * len(shapes)
-    comps = []
-    for spec, size in zip(shapes, sizes):
-        name, _, frac = spec.partition("@")
+    parts = [spec.rpartition("@") if "@" in spec else ("", "", spec) for spec in shapes]
+    given = [bool(sep) for _, sep, _ in parts]
+    if any(given) and not all(given):
+        raise CLIError("give @FRACTION for every --shape or for none (equal parts)")
+    fractions = []
+    for (name, sep, frac), spec in zip(parts, shapes):
+        if not sep:
+            fractions.append(1.0 / len(shapes))
+            continue
         try:
-            fraction = float(frac) if frac else 1.0
+            fractions.append(float(frac))
         except ValueError:
             raise CLIError(f"bad fraction in --shape {spec!r}") from None
-        comps.append(Component(_template(name, args.diameter, args.seed), fraction, SizeDistribution.parse(size)))
+    if any(given) and not math.isclose(math.fsum(fractions), 1.0, rel_tol=0.0, abs_tol=1e-9):
+        raise CLIError(f"the --shape fractions sum to {math.fsum(fractions):.12g}, not 1 (they are number "
+                       f"fractions; nothing is rescaled)")
+    # sizes first: a bad --size is refused before any template is built
+    dists = [SizeDistribution.parse(size) for size in sizes]
+    comps = []
+    for (name, sep, _), spec, fraction, dist in zip(parts, shapes, fractions, dists):
+        comps.append(Component(_template(name if sep else spec, args.diameter, args.seed), fraction, dist))
     if args.container != "periodic" and args.periodic not in (None, "none"):
         raise CLIError(f"--container {args.container} cannot be periodic (--periodic {args.periodic})")
     if args.cylinder is not None and args.container != "cylinder":
@@ -201,19 +232,59 @@ def _print_summary(s: dict, stream=sys.stdout) -> None:
         print(f"  {k:<26}{v}", file=stream)
 
 
+def _check_outputs(paths: Sequence[str], force: bool) -> list[Path]:
+    """Every output checked before any work: writable, not a duplicate, not an existing file
+    unless ``force``."""
+    from .io.atomic import check_writable
+
+    out = []
+    for p in paths:
+        path = Path(p)
+        if any(path.resolve() == q.resolve() for q in out):
+            raise CLIError(f"{path} is given twice as an output")
+        if path.exists() and not force:
+            raise CLIError(f"{path} exists; give --force to replace it")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        out.append(check_writable(path))
+    return out
+
+
+def _mass_properties(scene: Scene, quiet: bool) -> None:
+    """Compute the templates' mass properties now, with a line for those that take a while."""
+    for t in scene.templates:
+        if t.mass_properties_known:
+            continue
+        if quiet or t.n_spheres < 1000:
+            t.volume
+            continue
+        print(f"template {t.name}: mass properties of {t.n_spheres:,} spheres ...", end="", file=sys.stderr,
+              flush=True)
+        t0 = time.perf_counter()
+        t.volume
+        print(f" {time.perf_counter() - t0:.1f} s", file=sys.stderr)
+
+
 def cmd_deposit(args: argparse.Namespace) -> int:
-    scene = scene_from_args(args)
     out = Path(args.out)
     if out.suffix != ".npz":
         raise CLIError(f"--out must end in .npz, got {out.name!r}")
-    out.parent.mkdir(parents=True, exist_ok=True)
+    from .io import writer_for
+
+    for extra in args.export or []:
+        writer_for(extra)
+    _check_outputs([args.out, *(args.export or [])], args.force)
+    scene = scene_from_args(args)
+    if args.engine == "sdbd":
+        scene.check_memory(args.memory_limit)
+    _mass_properties(scene, args.quiet)
     t0 = time.perf_counter()
     if args.engine == "sdbd":
         from .deposit import deposit
 
         bar = _Progress(scene.count, not args.quiet)
         try:
-            packing = deposit(scene, progress=bar, chunk=max(1, min(20000, scene.count // 100 or 1)))
+            packing = deposit(scene, progress=bar, chunk=max(1, min(20000, scene.count // 100 or 1)),
+                              memory_limit=args.memory_limit)
         finally:
             bar.close()
     else:
@@ -233,7 +304,7 @@ def cmd_deposit(args: argparse.Namespace) -> int:
         if not args.quiet:
             print(file=sys.stderr)
     wall = time.perf_counter() - t0
-    packing.save(out)
+    packing.save(out, compress=args.compress)
     for extra in args.export or []:
         from .io import write
 
@@ -269,7 +340,16 @@ def cmd_info(args: argparse.Namespace) -> int:
 def cmd_demo(args: argparse.Namespace) -> int:
     from .demo import run_demo
 
-    run_demo(Path(args.out), count=args.count, seed=args.seed, quiet=args.quiet)
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise CLIError(f"--out {out} is a file, not a folder")
+    if out.is_dir() and any(out.iterdir()) and not args.force:
+        raise CLIError(f"folder {out} exists and is not empty; give --force to replace the demo files in it")
+    out.mkdir(parents=True, exist_ok=True)
+    from .io.atomic import check_writable
+
+    check_writable(out / "bed.npz")
+    run_demo(out, count=args.count, seed=args.seed, quiet=args.quiet)
     return 0
 
 
@@ -283,7 +363,15 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--export", action="append", metavar="FILE",
                    help="also write FILE (.dump/.lammpstrj LAMMPS dump, .vtu/.vtk VTK, .csv); repeatable")
     d.add_argument("--workdir", help="DEM engines: run directory (deck and log are kept there)")
-    d.add_argument("--timeout", type=_finite_float, help="DEM engines: wall-time limit, s")
+    d.add_argument("--force", action="store_true", help="replace existing output files (default: refuse)")
+    d.add_argument("--compress", action="store_true",
+                   help="deflate the .npz (smaller, several times slower to write and read)")
+    d.add_argument("--memory-limit", type=_bytes, metavar="BYTES",
+                   help="refuse a scene whose estimated memory exceeds BYTES (e.g. 8G; default: 80%% of the "
+                        "available memory, or $SDBD_MEMORY_LIMIT)")
+    d.add_argument("--timeout", type=_positive_float,
+                   help="DEM engines: wall-time limit in s (> 0; default: none); the run is killed when it is "
+                        "exceeded")
     d.add_argument("--dt-fraction", type=_finite_float, default=0.1,
                    help="DEM engines: time step as a fraction of the Rayleigh time")
     d.add_argument("--insertion", choices=("batch", "rain"), default="batch", help="DEM engines: insertion mode")
@@ -299,6 +387,7 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--count", type=_positive_int, default=4000)
     m.add_argument("--seed", type=_positive_int, default=1)
     m.add_argument("--quiet", action="store_true")
+    m.add_argument("--force", action="store_true", help="replace the demo files in an existing folder")
     m.set_defaults(func=cmd_demo)
     return p
 
@@ -307,12 +396,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return args.func(args)
-    except (CLIError, ValueError, TypeError) as exc:
-        print(f"sdbd: error: {exc}", file=sys.stderr)
-        return 2
-    except FileNotFoundError as exc:
-        print(f"sdbd: error: {exc}", file=sys.stderr)
+        rc = args.func(args)
+        sys.stdout.flush()  # a closed pipe (``| head``) is met here, not at interpreter exit
+        return rc
+    except BrokenPipeError:
+        # the reader went away: stop quietly, and keep Python from complaining at exit
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 1
+    except KeyboardInterrupt:
+        print("sdbd: interrupted (no file was replaced by a partial one)", file=sys.stderr)
+        return 130
+    except (CLIError, ValueError, TypeError, OSError, OverflowError, MemoryError) as exc:
+        print(f"sdbd: error: {_one_line(exc)}", file=sys.stderr)
         return 2
     except Exception as exc:  # engine failures: name them, no traceback
         from .deposit import DepositionError
@@ -322,6 +417,14 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"sdbd: {type(exc).__name__}: {exc}", file=sys.stderr)
             return 1
         raise
+
+
+def _one_line(exc: BaseException) -> str:
+    """The message of ``exc`` (its type when it has none), e.g. ``MemoryError: ...``."""
+    text = str(exc) or type(exc).__name__
+    if isinstance(exc, (OverflowError, MemoryError)) and not isinstance(exc, CLIError):
+        text = f"{type(exc).__name__}: {text}"
+    return text
 
 
 if __name__ == "__main__":  # pragma: no cover
