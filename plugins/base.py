@@ -49,6 +49,26 @@ __all__ = [
 
 
 # ------------------------------------------------------------------------------ exceptions
+
+def check_timeout(timeout: Optional[float]) -> Optional[float]:
+    """``timeout`` as a float: ``None`` (no limit) or a finite number of seconds > 0.
+
+    Raises
+    ------
+    ValueError
+        For zero, a negative number, NaN or inf (a limit of zero would otherwise mean "none").
+    """
+    if timeout is None:
+        return None
+    try:
+        t = float(timeout)
+    except (TypeError, ValueError):
+        raise ValueError(f"timeout must be a number of seconds, got {timeout!r}") from None
+    if not (math.isfinite(t) and t > 0):
+        raise ValueError(f"timeout must be a finite number of seconds > 0 (or None for no limit), got {timeout!r}")
+    return t
+
+
 class EngineError(RuntimeError):
     """Base class of every engine failure (also raised for scenes an engine cannot export)."""
 
@@ -389,6 +409,7 @@ class Engine(abc.ABC):
         """export + run + read.  Without ``workdir`` a fresh temporary directory is used (and
         kept: its path is in ``packing.meta['workdir']``)."""
         settings = settings or DEMSettings()
+        timeout = check_timeout(timeout)  # refused before the export, not after it
         wd = Path(workdir) if workdir is not None else Path(tempfile.mkdtemp(prefix=f"sdbd-{self.name}-"))
         wd.mkdir(parents=True, exist_ok=True)
         t0 = time.perf_counter()

@@ -10,7 +10,7 @@ from collections import deque
 from pathlib import Path
 from typing import Callable, Optional, Sequence
 
-from .base import RunFailed
+from .base import RunFailed, check_timeout
 
 __all__ = ["ProcessOutcome", "run_program"]
 
@@ -37,6 +37,7 @@ def run_program(command: Sequence[str], cwd: str | os.PathLike, log_path: str | 
     last lines of output.  A non-zero exit code is returned, not raised: the caller knows how
     to extract the program's own error text from its log.
     """
+    timeout = check_timeout(timeout)
     cwd = Path(cwd)
     log_path = Path(log_path)
     tail: deque[str] = deque(maxlen=tail_lines)
@@ -56,7 +57,7 @@ def run_program(command: Sequence[str], cwd: str | os.PathLike, log_path: str | 
         except ProcessLookupError:
             pass
 
-    timer = threading.Timer(timeout, killer) if timeout else None
+    timer = threading.Timer(timeout, killer) if timeout is not None else None
     if timer:
         timer.daemon = True
         timer.start()
