@@ -10,6 +10,8 @@ format, read directly with numpy.
 from __future__ import annotations
 
 import json
+import zipfile
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -216,9 +218,28 @@ class Bed:
 
     @classmethod
     def from_npz(cls, path, **overrides):
-        """Read the ``.npz`` bed file of ``docs/ARCHITECTURE.md`` (numpy only)."""
-        with np.load(Path(path), allow_pickle=False) as z:
-            d = {k: z[k] for k in z.files}
+        """Read the ``.npz`` bed file of ``docs/ARCHITECTURE.md`` (numpy only).
+
+        Raises
+        ------
+        FileNotFoundError
+            No such file.
+        ValueError
+            The file is truncated or damaged, lacks ``sphere_centers``/``sphere_radii``, or
+            holds inconsistent arrays; the message names the file and the problem.
+        """
+        try:
+            with np.load(Path(path), allow_pickle=False) as z:
+                d = {k: z[k] for k in z.files}
+        except (FileNotFoundError, IsADirectoryError, PermissionError):
+            raise
+        except (zipfile.BadZipFile, zlib.error, EOFError, OSError) as exc:
+            raise ValueError(f"{path}: not a complete .npz file (truncated or damaged: {exc})") from None
+        except ValueError as exc:
+            raise ValueError(f"{path}: not a bed file ({exc})") from None
+        missing = [k for k in ("sphere_centers", "sphere_radii") if k not in d]
+        if missing:
+            raise ValueError(f"{path}: not a bed file: missing keys {missing}")
 
         class _NS:
             pass
@@ -228,7 +249,10 @@ class Bed:
             if v.ndim == 0 and v.dtype.kind in "US":
                 v = str(v)
             setattr(ns, k, v)
-        return cls.from_packing(ns, **overrides)
+        try:
+            return cls.from_packing(ns, **overrides)
+        except (ValueError, TypeError) as exc:
+            raise ValueError(f"{path}: {exc}") from None
 
     @classmethod
     def from_any(cls, obj, **overrides):
@@ -239,21 +263,64 @@ class Bed:
             return cls.from_npz(obj, **overrides)
         return cls.from_packing(obj, **overrides)
 
-    def to_npz(self, path):
-        """Write the arrays in the ``.npz`` format (the keys :meth:`from_npz` reads)."""
-        d = dict(sphere_centers=self._c, sphere_radii=self._r, sphere_body=self._b,
-                 periodic=self._per, walls=self._w, engine=np.str_(self.engine),
-                 meta=np.str_(json.dumps(self.meta, default=str)))
-        if self._box is not None:
-            d["box"] = self._box
-        for k, v in (("body_volume", self._bvol), ("body_com", self._bcom),
-                     ("body_quat", self._bq), ("body_template", self._btpl)):
-            if v is not None:
-                d[k] = v
-        if self._fc.shape[0]:
-            d["fixed_centers"] = self._fc
-            d["fixed_radii"] = self._fr
-        np.savez(Path(path), **d)
+    def to_packing(self):
+        """The bed as a :class:`sdbd.packing.Packing` (what :meth:`to_npz` writes).
+
+        Bodies of one sphere share one sphere template (``body_scale`` = radius / its radius);
+        bodies of several spheres share a template when their spheres, seen from the body
+        frame (``body_com`` and ``body_quat`` when given, else from the first sphere with the
+        identity orientation), are the same. Spheres are stored body by body (the order of
+        the spheres within a body is kept).
+        """
+        from scipy.spatial.transform import Rotation
+
+        from sdbd.packing import Packing
+        from sdbd.templates import Template
+
+        order = np.argsort(self._b, kind="stable")
+        c, r, b = self._c[order], self._r[order], self._b[order]
+        off = np.zeros(self._N + 1, dtype=np.int64)
+        np.cumsum(np.bincount(b, minlength=self._N), out=off[1:])
+        quat = np.tile([1.0, 0.0, 0.0, 0.0], (self._N, 1)) if self._bq is None else np.array(self._bq, dtype=float)
+        # scipy's quaternions are scalar-last
+        rot = Rotation.from_quat(quat[:, [1, 2, 3, 0]])
+        templates, keys = [], {}
+        body_tpl = np.zeros(self._N, dtype=np.int64)
+        body_com = np.zeros((self._N, 3))
+        body_scale = np.ones(self._N)
+        for k in range(self._N):
+            ck, rk = c[off[k]:off[k + 1]], r[off[k]:off[k + 1]]
+            ref = ck[0] if self._bcom is None else self._bcom[k]
+            d = ck - ref
+            for a in (0, 1):  # spheres of a body kept together across a periodic boundary
+                if self._per[a]:
+                    d[:, a] -= self._box[a] * np.round(d[:, a] / self._box[a])
+            rel = rot[k].inv().apply(d)
+            if len(rk) == 1:
+                key = ("sphere",)
+            else:
+                key = (len(rk), (np.round(rel, 12) + 0.0).tobytes(), rk.tobytes())  # + 0.0: no -0.0
+            if key not in keys:
+                keys[key] = len(templates)
+                templates.append(Template(rel, rk, name="sphere" if len(rk) == 1 else f"body{k}"))
+            t = templates[keys[key]]
+            body_tpl[k] = keys[key]
+            if len(rk) == 1:
+                body_scale[k] = rk[0] / t.radii[0]
+                body_com[k] = ck[0]
+            else:
+                # the template's centres are ``rel`` shifted by its centre of mass
+                body_com[k] = ref + rot[k].apply(rel[0] - t.centers[0])
+        meta = dict(self.meta)
+        if self._cyl is not None and _cylinder_from_meta(meta) is None:
+            meta["scene"] = {**meta.get("scene", {}), "container": "cylinder", "cylinder": self._cyl.tolist()}
+        return Packing(c, r, b, body_tpl, body_com, quat, self.box, self._per, templates, body_scale=body_scale,
+                       walls=self._w, fixed_centers=self._fc, fixed_radii=self._fr, engine=self.engine, meta=meta)
+
+    def to_npz(self, path, *, compress=False):
+        """Write the bed in the ``.npz`` format of ``sdbd.Packing`` (:meth:`to_packing`, then
+        :meth:`sdbd.packing.Packing.save`: one format, one writer, written atomically)."""
+        self.to_packing().save(path, compress=compress)
 
     # ------------------------------------------------------------------ properties
     sphere_centers = property(lambda self: self._c, doc="(M, 3) sphere centres as given.")

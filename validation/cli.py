@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
+import math
 import sys
 
 from .coordination import DEFAULT_CONTACT_TOL
@@ -32,7 +33,10 @@ def _parser():
     c = sub.add_parser("compare", help="compare measured beds (.json from measure, or .npz)")
     c.add_argument("beds", nargs="+", help="NAME=PATH or PATH; the first is the reference")
     c.add_argument("--tol", action="append", default=[], metavar="METRIC=ABS",
-                   help="absolute tolerance of a metric (repeatable)")
+                   help="absolute tolerance of a metric (repeatable); without any --tol every metric "
+                        "with error estimates is judged by --sigma")
+    c.add_argument("--sigma", type=float, default=3.0, metavar="K",
+                   help="without --tol: pass when |diff| <= K combined standard errors (default 3)")
     c.add_argument("--margin", type=float, default=3.0)
     c.add_argument("--contact-tol", type=float, default=DEFAULT_CONTACT_TOL)
     c.add_argument("--format", choices=("text", "markdown", "json"), default="text")
@@ -52,17 +56,35 @@ def _measure(args):
     return 0
 
 
+def _read_measurement(path):
+    """A :class:`Measurement` from a JSON file of ``measure``; one clear error otherwise."""
+    from .measure import Measurement
+
+    with open(path) as f:
+        text = f.read()
+    try:
+        d = json.loads(text)
+    except ValueError as exc:
+        raise ValueError(f"{path}: not valid JSON ({exc})") from None
+    if not isinstance(d, dict):
+        raise ValueError(f"{path}: expected a JSON object from 'python -m validation measure', "
+                         f"got {type(d).__name__}")
+    m = Measurement.from_dict(d)
+    if not m.values:
+        raise ValueError(f"{path}: no metrics in it (not the output of 'python -m validation measure')")
+    return m
+
+
 def _compare(args):
-    from .compare import compare
-    from .measure import Measurement, measure
+    from .compare import Tolerance, compare
+    from .measure import measure
 
     ms = {}
     for item in args.beds:
         name, _, path = item.rpartition("=")
         name = name or path
         if path.endswith(".json"):
-            with open(path) as f:
-                ms[name] = Measurement.from_dict(json.load(f))
+            ms[name] = _read_measurement(path)
         else:
             ms[name] = measure(path, margin=args.margin, contact_tol=args.contact_tol)
     tols = {}
@@ -72,7 +94,9 @@ def _compare(args):
             tols[k] = float(v)
         except ValueError:
             raise SystemExit(f"--tol needs METRIC=NUMBER, got {t!r}") from None
-    cmp = compare(ms, tols)
+    if not (math.isfinite(args.sigma) and args.sigma > 0):
+        raise ValueError(f"--sigma must be a positive number, got {args.sigma!r}")
+    cmp = compare(ms, tols, default=None if tols else Tolerance(sigma=args.sigma))
     if args.format == "json":
         print(json.dumps(cmp.to_dict()))
     elif args.format == "markdown":
@@ -101,7 +125,7 @@ def main(argv=None):
             return _measure(args)
         if args.cmd == "compare":
             return _compare(args)
-    except (ValueError, OSError, KeyError) as exc:
+    except (ValueError, OSError, KeyError, TypeError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     return 2

@@ -5,8 +5,11 @@ For a reference bed ``A`` and every other bed ``B``, and every metric present in
     diff = B - A,   se = sqrt(se_A² + se_B²),   z = diff / se,
 
 and, for metrics with a stated tolerance, ``passed = |diff| <= abs + rel·|A| + sigma·se``
-(a :class:`Tolerance`; a plain float is an absolute tolerance). Metrics without a tolerance
-are reported with ``passed = None``. Unknown errors count as 0 in ``se`` and are flagged.
+(a :class:`Tolerance`; a plain float is an absolute tolerance). A ``default`` tolerance (e.g.
+``Tolerance(sigma=3)``: within three combined standard errors) judges the metrics without a
+tolerance of their own whose errors are known on both sides. Metrics not judged are reported
+with ``passed = None``. Unknown errors count as 0 in ``se`` and are flagged. A comparison in
+which no metric was judged has not passed.
 """
 
 from __future__ import annotations
@@ -105,9 +108,24 @@ class Comparison:
         self.names = list(names)
 
     @property
+    def judged(self):
+        """The rows with a verdict."""
+        return [r for r in self.rows if r.passed is not None]
+
+    @property
     def passed(self):
-        """True when every metric with a tolerance passed (True when there is none)."""
-        return all(r.passed for r in self.rows if r.passed is not None)
+        """True when at least one metric was judged and every judged metric passed."""
+        return bool(self.judged) and all(r.passed for r in self.judged)
+
+    def verdict(self):
+        """One line: the result, what was judged and what was not."""
+        judged = sorted({r.metric for r in self.judged})
+        not_judged = sorted({r.metric for r in self.rows} - set(judged))
+        tail = f"; not judged (no tolerance, or no error estimate): {', '.join(not_judged)}" if not_judged else ""
+        if not judged:
+            return f"FAIL: no metric was judged{tail}"
+        head = "PASS" if self.passed else f"FAIL ({len(self.failures)} of {len(self.judged)} comparisons)"
+        return f"{head}; judged: {', '.join(judged)}{tail}"
 
     @property
     def failures(self):
@@ -122,7 +140,7 @@ class Comparison:
 
     def to_dict(self):
         return {"reference": self.reference, "beds": self.names, "passed": self.passed,
-                "rows": [r.to_dict() for r in self.rows]}
+                "verdict": self.verdict(), "rows": [r.to_dict() for r in self.rows]}
 
     def _table(self):
         head = ["metric", self.reference, "other", "value", "diff", "± se", "z", "tol", "result"]
@@ -141,9 +159,8 @@ class Comparison:
         head, rows = self._table()
         w = [max(len(str(x)) for x in col) for col in zip(head, *rows)]
         line = lambda row: "  ".join(str(x).ljust(n) for x, n in zip(row, w))  # noqa: E731
-        verdict = "PASS" if self.passed else f"FAIL ({len(self.failures)} metrics)"
         return "\n".join([line(head), line(["-" * n for n in w])] + [line(r) for r in rows]
-                         + [f"overall: {verdict}"])
+                         + [f"overall: {self.verdict()}"])
 
     def to_markdown(self):
         """Markdown table."""
@@ -151,7 +168,7 @@ class Comparison:
         out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
         out += ["| " + " | ".join(str(x) for x in r) + " |" for r in rows]
         out.append("")
-        out.append(f"**overall: {'pass' if self.passed else 'FAIL'}**")
+        out.append(f"**overall: {'pass' if self.passed else 'FAIL'}** ({self.verdict()})")
         return "\n".join(out)
 
     __str__ = to_text
@@ -165,7 +182,7 @@ def _fmt(v, e):
     return f"{v:.5g}"
 
 
-def compare(measurements, tolerances=None, reference=None, metrics=None):
+def compare(measurements, tolerances=None, reference=None, metrics=None, default=None):
     """Compare two or more measured beds.
 
     Parameters
@@ -178,6 +195,9 @@ def compare(measurements, tolerances=None, reference=None, metrics=None):
         Name of the reference bed (default: the first).
     metrics : list of str, optional
         Metrics to compare (default: every metric present in the reference and the other bed).
+    default : float or dict or Tolerance, optional
+        Tolerance of every metric not in ``tolerances`` whose standard errors are known in both
+        beds (e.g. ``Tolerance(sigma=3)``); default none.
 
     Returns
     -------
@@ -192,6 +212,7 @@ def compare(measurements, tolerances=None, reference=None, metrics=None):
     if ref not in ms:
         raise ValueError(f"reference {ref!r} is not one of {names}")
     tols = {k: Tolerance.coerce(t) for k, t in (tolerances or {}).items()}
+    default = None if default is None else Tolerance.coerce(default)
     A = ms[ref]
     rows = []
     for other in names:
@@ -210,12 +231,16 @@ def compare(measurements, tolerances=None, reference=None, metrics=None):
             diff = b - a
             z = diff / se if se > 0 else (0.0 if diff == 0 else math.copysign(math.inf, diff))
             t = tols.get(k)
+            if t is None and known:
+                t = default
             allowed = passed = None
             if t is not None:
                 allowed = t.allowed(a, se)
                 passed = bool(math.isfinite(diff) and abs(diff) <= allowed)
             rows.append(MetricComparison(k, ref, other, a, b, ea, eb, diff, se, z, t, allowed,
                                          passed, known))
+    if not rows:
+        raise ValueError(f"no metric to compare: the beds {names} have no metric in common")
     unknown = set(tols) - {r.metric for r in rows}
     if unknown:
         raise ValueError(f"tolerances given for metrics not measured: {sorted(unknown)}")
