@@ -316,6 +316,17 @@ def test_hull_extent_on_large_random_and_degenerate_bodies(seed):
     assert _extent(c, r) == _pair_extent(c, r)
 
 
+def test_hull_extent_counts_the_radii():
+    # two big spheres whose centres lie inside the hull of the small ones' centres realise the
+    # extent (|c_i - c_j| + a_i + a_j = 5 + 8): the hull must be that of (c, a), not of c
+    rng = np.random.default_rng(0)
+    u = rng.normal(size=(400, 3))
+    c = np.vstack([5.0 * u / np.linalg.norm(u, axis=1, keepdims=True), [[2.5, 0, 0], [-2.5, 0, 0]]])
+    r = np.concatenate([np.full(400, 0.1), [4.0, 4.0]])
+    assert _pair_extent(c, r) == pytest.approx(13.0)
+    assert _extent(c, r) == _pair_extent(c, r)
+
+
 def test_cube_100_refused_before_its_mass_properties(capsys, tmp_path, monkeypatch):
     import sdbd.templates as templates
 
