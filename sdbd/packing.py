@@ -224,8 +224,8 @@ class Packing:
         path : str or PathLike
             Output file (``.npz``).
         compress : bool, default False
-            Deflate the arrays (``np.savez_compressed``): about 2-3x smaller and several times
-            slower to write and read. :meth:`load` reads both.
+            Deflate the arrays (``np.savez_compressed``): for a sphere bed about 3.5 times
+            smaller and ten times slower to write. :meth:`load` reads both.
         """
         savez = np.savez_compressed if compress else np.savez
         with atomic_open(path, "wb") as fh:
