@@ -255,12 +255,12 @@ def _mass_properties(scene: Scene, quiet: bool) -> None:
         if t.mass_properties_known:
             continue
         if quiet or t.n_spheres < 1000:
-            t.volume
+            _ = t.volume  # the first access computes them
             continue
         print(f"template {t.name}: mass properties of {t.n_spheres:,} spheres ...", end="", file=sys.stderr,
               flush=True)
         t0 = time.perf_counter()
-        t.volume
+        _ = t.volume
         print(f" {time.perf_counter() - t0:.1f} s", file=sys.stderr)
 
 

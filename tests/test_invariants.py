@@ -21,6 +21,7 @@ import naive
 import sdbd
 from sdbd import Packing, Scene, Template, Wall, parse_shape
 from sdbd.verify import check_packing, check_rigidity, quaternion_matrix
+from sdbd.templates import contained_spheres
 from test_kernels_motion import bodies, pockets
 
 S = parse_shape
@@ -349,6 +350,10 @@ def test_checker_agrees_with_the_engine_rule_on_random_bodies(body):
     assume(all(v["allowed"] is not None and "degenerate" not in mo.label for mo, v in verdicts))
     assume(not any("other sense" in mo.label and v["allowed"] for mo, v in verdicts))
     kind = body.select(0)[0]
+    if len(contained_spheres(body.P, body.A)):  # coincident spheres: a template refuses them
+        with pytest.raises(ValueError, match="inside sphere"):
+            Template(body.P - body.c, body.A, "b")
+        return
     fpos = body.fpos if len(body.frad) else None
     p = Packing(body.P, body.A, np.zeros(body.m, np.int64), [0], [body.c], [[1.0, 0, 0, 0]], (50.0, 50.0),
                 (False, False), [Template(body.P - body.c, body.A, "b")], walls=body.walls,
