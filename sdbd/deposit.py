@@ -2,12 +2,14 @@
 from __future__ import annotations
 
 import math
+import sys
 import time
 from typing import Callable
 
 import numpy as np
 
 from . import _memory
+from . import _codes as codes
 from .packing import CONTACT_FIXED, CONTACT_SPHERE, CONTACT_WALL, Packing
 from .scene import Scene
 
@@ -19,18 +21,22 @@ class DepositionError(RuntimeError):
     stopped the run)."""
 
 
-_GUARD = {"redrop": 0, "freeze": 1, "error": 2}
-#: overlap bound of the invariant tests (fraction of the smaller radius), spec section 7
+#: overlap bound of the invariant tests (fraction of the smaller radius, see docs/model.md)
 OVERLAP_BOUND = 2e-8
 #: a body starts this fraction of its bounding radius above everything below it
 START_MARGIN = 1e-6
 
 
-def _kernels():
-    # imported lazily so that ``import sdbd`` does not pay for numba
-    from ._kernels import grid, loop, motion
+def _kernel(fast: bool):
+    """The deposition kernel (imported here, so that ``import sdbd`` does not load numba, and a
+    scene loads only the kernel it uses)."""
+    if fast:
+        from ._kernels.spheres import run_spheres
 
-    return grid, loop, motion
+        return run_spheres
+    from ._kernels.loop import run
+
+    return run
 
 
 def _sphere_fast_path(scene: Scene) -> bool:
@@ -148,11 +154,12 @@ class _State:
             self.cand_sx = np.zeros(4096)
             self.cand_sy = np.zeros(4096)
         self.n_fixed0 = n_fixed
-        grid, _, motion = _kernels()
-        self.counters = np.zeros(motion.N_COUNTERS, dtype=np.int64)
+        self.counters = np.zeros(codes.N_COUNTERS, dtype=np.int64)
         # ids of the bodies frozen by the event guard (on_guard="freeze"), grown on demand
         self.guard_ids = np.zeros(16, dtype=np.int64)
         if n_fixed:
+            from ._kernels import grid
+
             p = np.array(fc, dtype=float)
             for a, per_a, length in ((0, per[0], lx), (1, per[1], ly)):
                 if per_a:
@@ -171,7 +178,7 @@ class _State:
             cx, cy, r = scene.cylinder
             self.region[:] = [cx - r, cx + r, cy - r, cy + r, 1.0, cx, cy, r]
         tol = scene.tolerances
-        self.iparams = np.array([scene.max_events_per_body, _GUARD[scene.on_guard],
+        self.iparams = np.array([scene.max_events_per_body, codes.GUARD_POLICY[scene.on_guard],
                                  0 if (scene.sticky_floor and scene.floor) else -1, 100], dtype=np.int64)
         self.fparams = np.array([tol.touch, tol.rate, tol.steep, tol.trial_angle, OVERLAP_BOUND, START_MARGIN])
 
@@ -217,54 +224,64 @@ def engine_state_bytes(state: "_State") -> int:
 
 
 def _run_kernel(scene: Scene, state: _State, progress: Callable[[int, int], None] | None, chunk: int):
-    _, loop, _ = _kernels()
-    if state.fast:
-        from ._kernels import spheres
+    kernel = _kernel(state.fast)
     k = 0
     n = scene.count
     while k < n:
         k_end = min(n, k + chunk)
         if state.fast:
-            status, k_next = spheres.run_spheres(
+            args = (
                 k, k_end, np.uint64(scene.seed), state.iparams, state.fparams, state.tpl_rad, state.tpl_cum,
                 state.tpl_size_kind, state.tpl_size_par, state.tpl_bound, state.region, state.walls, state.gi,
                 state.gf, state.head, state.nxt, state.col_top, state.fpos, state.frad, state.nfix, state.body_tpl,
                 state.body_scale, state.contact_off, state.contact_other, state.counters, state.given_xy, state.guard_ids)
         else:
-            status, k_next = loop.run(
+            args = (
                 k, k_end, np.uint64(scene.seed), state.iparams, state.fparams, state.tpl_pts, state.tpl_rad,
                 state.tpl_off, state.tpl_cum, state.tpl_size_kind, state.tpl_size_par, state.tpl_bound, state.region,
                 state.walls, state.gi, state.gf, state.head, state.nxt, state.col_top, state.fpos, state.frad,
                 state.nfix, state.body_tpl, state.body_scale, state.body_com, state.body_quat, state.body_off,
                 state.contact_off, state.contact_sph, state.contact_other, state.counters, state.cand_idx,
                 state.cand_sx, state.cand_sy, state.mcap, state.given_xy, state.given_q, state.guard_ids)
+        if k == 0:
+            _say_if_compiling(kernel, args)
+        status, k_next = kernel(*args)
         k = int(k_next)
-        if status == loop.ST_OK:
+        if status == codes.ST_OK:
             if progress is not None:
                 progress(k, n)
             continue
-        if status == loop.ST_SPHERES_FULL:
+        if status == codes.ST_SPHERES_FULL:
             state.grow_spheres()
-        elif status == loop.ST_GRID_FULL:
+        elif status == codes.ST_GRID_FULL:
             state.grow_grid(int(state.nfix[1]))
-        elif status == loop.ST_CAND_FULL:
+        elif status == codes.ST_CAND_FULL:
             state.grow_candidates()
-        elif status == loop.ST_CONTACTS_FULL:
+        elif status == codes.ST_CONTACTS_FULL:
             state.grow_contacts()
-        elif status == loop.ST_GUARD_IDS_FULL:
+        elif status == codes.ST_GUARD_IDS_FULL:
             state.guard_ids = np.concatenate([state.guard_ids, np.zeros(len(state.guard_ids), dtype=np.int64)])
-        elif status == loop.ST_GUARD:
+        elif status == codes.ST_GUARD:
             raise DepositionError(
                 f"body {k}: the event guard fired (more than {scene.max_events_per_body} events) "
                 f"and on_guard={scene.on_guard!r}")
-        elif status == loop.ST_FELL_OUT:
+        elif status == codes.ST_FELL_OUT:
             raise DepositionError(f"body {k} fell below everything: the scene has nothing to stop it there")
-        elif status == loop.ST_NO_FIT:
+        elif status == codes.ST_NO_FIT:
             raise DepositionError(f"body {k} does not fit in the container in any of 100000 random placements")
-        elif status == loop.ST_TOO_MANY_CONTACTS:
+        elif status == codes.ST_TOO_MANY_CONTACTS:
             raise DepositionError(f"body {k} has more than 4096 simultaneous contacts")
         else:  # pragma: no cover - a status the kernel does not produce
             raise DepositionError(f"unknown kernel status {status}")
+
+
+def _say_if_compiling(kernel, args) -> None:
+    """One line on stderr when ``kernel`` must be compiled for ``args`` (its on-disk cache
+    holds no machine code for them): the first deposition then takes tens of seconds."""
+    from ._kernels import must_compile
+
+    if must_compile(kernel, args):
+        print("sdbd: compiling the deposition kernel (once; cached afterwards)...", file=sys.stderr, flush=True)
 
 
 def deposit(scene: Scene, *, progress: Callable[[int, int], None] | None = None, chunk: int = 20000,
@@ -334,12 +351,10 @@ def _given(values, width: int, count: int, what: str) -> np.ndarray:
 def _guard_frozen(state: _State) -> list[int]:
     """Ids of the bodies the event guard froze where they were (not stable by the model: the
     independent checker reports them as unstable; they are flagged so that nobody mistakes them)."""
-    _, _, motion = _kernels()
-    return [int(k) for k in state.guard_ids[:state.counters[motion.COUNTER_NAMES.index("frozen_by_guard")]]]
+    return [int(k) for k in state.guard_ids[:state.counters[codes.C_FROZEN_GUARD]]]
 
 
 def _to_packing(scene: Scene, state: _State, t_setup: float, t_run: float) -> Packing:
-    _, _, motion = _kernels()
     f0 = state.n_fixed0
     nf = int(state.nfix[0])
     n = scene.count
@@ -361,7 +376,7 @@ def _to_packing(scene: Scene, state: _State, t_setup: float, t_run: float) -> Pa
     csph = state.body_off[np.repeat(np.arange(n), np.diff(state.contact_off))] + state.contact_sph[:nc]
     kind = np.where(other < 0, CONTACT_WALL, np.where(other < f0, CONTACT_FIXED, CONTACT_SPHERE))
     index = np.where(other < 0, -1 - other, np.where(other < f0, other, other - f0))
-    counters = {name: int(v) for name, v in zip(motion.COUNTER_NAMES, state.counters)}
+    counters = {name: int(v) for name, v in zip(codes.COUNTER_NAMES, state.counters)}
     meta = {
         "scene": scene.to_dict(), "counters": counters, "run_seconds": t_run, "setup_seconds": t_setup,
         "engine_bytes": state.nbytes(), "overlap_bound": OVERLAP_BOUND,
@@ -382,7 +397,6 @@ def _to_packing_spheres(scene: Scene, state: _State, t_setup: float, t_run: floa
     broadcasts in the Packing: 48 B per body not allocated, which at 10^6 spheres is ~0.1 s of
     page faults on this kind of machine. The sphere-body and contact columns are made in one
     pass, in memory mapped without the huge-page advice (see :mod:`sdbd._memory`)."""
-    _, _, motion = _kernels()
     f0 = state.n_fixed0
     nf = int(state.nfix[0])
     n = scene.count
@@ -398,17 +412,18 @@ def _to_packing_spheres(scene: Scene, state: _State, t_setup: float, t_run: floa
     engine_bytes = state.nbytes()
     # the grid is not needed any more: freed before the arrays below are made (a lower peak)
     state.head = state.nxt = state.col_top = None
-    from ._kernels import spheres
+    from ._kernels.spheres import packing_contacts
+
     csph = _memory.zeros(nc, dtype=np.int64)
     index = _memory.zeros(nc, dtype=np.int64)
     coff64 = _memory.zeros(n + 1, dtype=np.int64)
     several_kinds = bool(f0 or (nc and other.min() < 0))
     kind = _memory.zeros(nc if several_kinds else 0, dtype=np.int64)
-    spheres.packing_contacts(coff, other, f0, body, coff64, csph, index, kind, CONTACT_SPHERE, CONTACT_FIXED,
+    packing_contacts(coff, other, f0, body, coff64, csph, index, kind, CONTACT_SPHERE, CONTACT_FIXED,
                              CONTACT_WALL)
     if not several_kinds:
         kind = np.broadcast_to(np.int64(CONTACT_SPHERE), (nc,))
-    counters = {name: int(v) for name, v in zip(motion.COUNTER_NAMES, state.counters)}
+    counters = {name: int(v) for name, v in zip(codes.COUNTER_NAMES, state.counters)}
     meta = {
         "scene": scene.to_dict(), "counters": counters, "run_seconds": t_run, "setup_seconds": t_setup,
         "engine_bytes": engine_bytes, "overlap_bound": OVERLAP_BOUND, "kernel": "spheres",

@@ -1,4 +1,4 @@
-"""The events that end a motion, all closed form (see ``shared/spec/model.md`` section 4).
+"""The events that end a motion, all closed form (see docs/model.md).
 
 For a rotation the *limit* events (release to a motion with fewer contacts, bottom of the arc)
 depend only on the body and its pivots; the *contact* events need the fixed spheres near the
@@ -12,16 +12,13 @@ import math
 import numpy as np
 from numba import njit
 
+from .._codes import C_CANDIDATES, C_WINDOWS, EV_BOTTOM, EV_RELEASE
 from .geometry import (INF, TWO_PI, arc_window_box, bottom_angle, decompose, direction_release_angle, height_crossing_angle,
                        pivot_release_angle, plane_contact_angle, plane_contact_distance, plane_recontact_angle,
                        sphere_contact_angle, sphere_recontact_angle,
                        sphere_contact_distance, wall_release_angle_about, window_angles)
 from .grid import depth_below, gather, search_cell
-from .motion import C_CANDIDATES, C_WINDOWS, pivot_position
-
-EV_CONTACT = 1
-EV_RELEASE = 2
-EV_BOTTOM = 3
+from .motion import pivot_position
 
 
 @njit(cache=True, nogil=True, error_model="numpy")

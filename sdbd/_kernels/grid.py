@@ -29,11 +29,6 @@ import math
 import numpy as np
 from numba import njit
 
-# status codes shared with the loop
-OK = 0
-GRID_FULL = 2
-CAND_FULL = 3
-
 
 @njit(cache=True, nogil=True, inline="always", error_model="numpy")
 def level_of(gf, r):

@@ -14,27 +14,14 @@ import numpy as np
 from numba import njit
 
 from . import rng
-from .events import EV_BOTTOM, EV_CONTACT, EV_RELEASE, rotation_contacts, rotation_limit, translation_contacts
+from .._codes import (C_BOTTOMS, C_CONTACT_EVENTS, C_EVENTS, C_FLOOR_ONLY, C_FROZEN_GUARD, C_GUARD, C_HANG_ONE, C_HANG_TWO,
+                    C_MAX_EVENTS, C_OVERLAP, C_REDROPS, C_RELEASES, C_STICKY, EV_CONTACT, EV_RELEASE, GUARD_ERROR,
+                    GUARD_REDROP, ST_CAND_FULL, ST_CONTACTS_FULL, ST_FELL_OUT, ST_GRID_FULL, ST_GUARD,
+                    ST_GUARD_IDS_FULL, ST_NO_FIT, ST_OK, ST_SPHERES_FULL, ST_TOO_MANY_CONTACTS)
+from .events import rotation_contacts, rotation_limit, translation_contacts
 from .geometry import INF, TWO_PI, quat_mul, quat_rotate
 from .grid import column_top, fits, insert
-from .motion import (C_BOTTOMS, C_CONTACT_EVENTS, C_EVENTS, C_FLOOR_ONLY, C_FROZEN_GUARD, C_GUARD, C_HANG_ONE,
-                     C_HANG_TWO, C_MAX_EVENTS, C_OVERLAP, C_REDROPS, C_RELEASES, C_STICKY, contact_gap, displace,
-                     select)
-
-# status codes
-ST_OK = 0
-ST_SPHERES_FULL = 1
-ST_GRID_FULL = 2
-ST_CAND_FULL = 3
-ST_CONTACTS_FULL = 4
-ST_GUARD = 5
-ST_FELL_OUT = 6
-ST_NO_FIT = 7
-ST_TOO_MANY_CONTACTS = 8
-ST_GUARD_IDS_FULL = 9
-
-GUARD_REDROP, GUARD_FREEZE, GUARD_ERROR = 0, 1, 2
-DEBUG = False
+from .motion import contact_gap, displace, select
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -245,7 +232,6 @@ def run(k0, k1, seed, iparams, fparams, tpl_pts, tpl_rad, tpl_off, tpl_cum, tpl_
                     if status != 0:
                         counters[:] = saved
                         return ST_CAND_FULL, k
-                    lim_dbg = lim_ev
                     if step <= lim:
                         ev = EV_CONTACT
                     else:
@@ -267,10 +253,6 @@ def run(k0, k1, seed, iparams, fparams, tpl_pts, tpl_rad, tpl_off, tpl_cum, tpl_
                     if not math.isfinite(step):
                         return ST_FELL_OUT, k
                     ev = EV_CONTACT
-                    lim_dbg = 0
-                if DEBUG:
-                    print('body', k, 'ev', events, 'kind', kind, g1, g2, 'step', step, 'evtype', ev, 'lim', lim_dbg,
-                          'nk', nk, 'c', c[0], c[1], c[2])
                 _apply(mv, step, P, m, c, q)
                 if ev == EV_CONTACT:
                     counters[C_CONTACT_EVENTS] += 1
@@ -328,7 +310,7 @@ def run(k0, k1, seed, iparams, fparams, tpl_pts, tpl_rad, tpl_off, tpl_cum, tpl_
             counters[C_MAX_EVENTS] = events
         # classify the frozen state
         ng = _group(ck_other, ck_sx, ck_sy, ck_group, nk, g_other, g_sx, g_sy)
-        # the states the spec asks to count: resting on walls alone, and resting on fewer than
+        # the states counted (docs/model.md): resting on walls alone, and resting on fewer than
         # three sphere pivots with no wall (hanging below one pivot, hanging on or lying along two)
         n_sphere_pivots = 0
         for g in range(ng):

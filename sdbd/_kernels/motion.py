@@ -31,35 +31,8 @@ import numpy as np
 from numba import njit
 
 from . import rng
+from .._codes import C_RANDOM_AXIS, C_SECOND_ORDER, C_TRIAL_STEP, N_COUNTERS  # noqa: F401 (sizes the counters)
 from .geometry import cross, rotate_point, sincos
-
-# counters (indices into the int64 counter array)
-C_EVENTS = 0
-C_CONTACT_EVENTS = 1
-C_RELEASES = 2
-C_BOTTOMS = 3
-C_SECOND_ORDER = 4
-C_TRIAL_STEP = 5
-C_RANDOM_AXIS = 6
-C_GUARD = 7
-C_REDROPS = 8
-C_HANG_ONE = 9
-C_HANG_TWO = 10
-C_STICKY = 11
-C_OVERLAP = 12
-C_WINDOWS = 13
-C_FLOOR_ONLY = 14
-C_MAX_EVENTS = 15
-C_FROZEN_GUARD = 16
-C_CANDIDATES = 17
-N_COUNTERS = 18
-
-COUNTER_NAMES = (
-    "events", "contact_events", "releases", "bottom_events", "second_order_resolutions",
-    "trial_step_resolutions", "random_axis_resolutions", "guard_hits", "redrops",
-    "frozen_one_pivot", "frozen_two_pivots", "sticky_freezes", "overlap_violations",
-    "search_windows", "frozen_walls_only", "max_events_one_body", "frozen_by_guard", "candidates_examined",
-)
 
 
 @njit(cache=True, nogil=True, inline="always", error_model="numpy")

@@ -30,31 +30,18 @@ import math
 import numpy as np
 from numba import njit, uint64
 
+from .._codes import (C_BOTTOMS, C_CANDIDATES, C_CONTACT_EVENTS, C_EVENTS, C_FLOOR_ONLY, C_FROZEN_GUARD, C_GUARD, C_HANG_ONE,
+                    C_HANG_TWO, C_MAX_EVENTS, C_OVERLAP, C_RANDOM_AXIS, C_REDROPS, C_RELEASES, C_SECOND_ORDER, C_STICKY,
+                    C_TRIAL_STEP, C_WINDOWS, EV_BOTTOM, EV_CONTACT, EV_RELEASE, GUARD_ERROR, GUARD_REDROP,
+                    ST_CONTACTS_FULL, ST_FELL_OUT, ST_GRID_FULL, ST_GUARD, ST_GUARD_IDS_FULL, ST_NO_FIT, ST_OK,
+                    ST_SPHERES_FULL, ST_TOO_MANY_CONTACTS)
 from .geometry import (INF, TWO_PI, arc_window_box, bottom_angle, cross, height_crossing_angle, pivot_release_angle,
                        plane_contact_angle, plane_contact_distance, rotate_point, sphere_contact_angle,
                        plane_recontact_angle, sincos, sphere_contact_distance, sphere_recontact_angle,
                        window_angles)
 from .grid import _axis_range, _cell, columns_max, depth_below, level_of, search_cell, wrap_index
-from .motion import (C_BOTTOMS, C_CANDIDATES, C_CONTACT_EVENTS, C_EVENTS, C_FLOOR_ONLY, C_FROZEN_GUARD, C_GUARD,
-                     C_HANG_ONE, C_HANG_TWO, C_MAX_EVENTS, C_OVERLAP, C_RANDOM_AXIS, C_REDROPS, C_RELEASES,
-                     C_SECOND_ORDER, C_STICKY, C_TRIAL_STEP, C_WINDOWS)
 from .rng import _GOLDEN, _M1, _M2, _mix
 
-# status codes (the same as loop.ST_*)
-ST_OK = 0
-ST_SPHERES_FULL = 1
-ST_GRID_FULL = 2
-ST_CONTACTS_FULL = 4
-ST_GUARD = 5
-ST_FELL_OUT = 6
-ST_NO_FIT = 7
-ST_TOO_MANY_CONTACTS = 8
-ST_GUARD_IDS_FULL = 9
-
-GUARD_REDROP, GUARD_FREEZE, GUARD_ERROR = 0, 1, 2
-EV_CONTACT = 1
-EV_RELEASE = 2
-EV_BOTTOM = 3
 _INV53 = 1.0 / 9007199254740992.0
 
 
