@@ -15,6 +15,7 @@ from typing import Iterable, Sequence
 
 import numpy as np
 
+from ._codes import GUARD_POLICY
 from .templates import Template
 
 __all__ = [
@@ -351,7 +352,7 @@ def parse_bytes(text: str, what: str = "memory limit") -> float:
     if not (math.isfinite(v) and v > 0):
         raise ValueError(f"{what} {text!r} must be a positive number of bytes")
     return v
-_GUARD_POLICIES = ("redrop", "freeze", "error")
+_GUARD_POLICIES = tuple(GUARD_POLICY)
 
 
 class Scene:
