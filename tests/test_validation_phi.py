@@ -52,15 +52,32 @@ def test_walled_box_lateral_cut_through_spheres_is_exact():
     assert pf.region.x == pytest.approx((1.5, 6.5)) and pf.region.y == pytest.approx((1.5, 6.5))
 
 
-def test_periodic_sub_region_wraps_images():
+@pytest.mark.parametrize("shift", [0.0, 0.37])
+def test_periodic_sub_region_wraps_images(shift):
+    """Windows of whole lattice periods measure π/√18 wherever they sit in the period; the
+    lattice is shifted and wrapped so that spheres straddle x = 0 and x = Lx, and the window
+    ending at Lx sees only the images of the spheres centred just above 0."""
     b = fcc_bed((4, 4, 8))
     a = b.meta["cell"][0]
-    for x0 in (0.0, 0.37, b.box[0] - a):  # the last crosses x = Lx
-        x = (x0, x0 + 2 * a) if x0 + 2 * a <= b.box[0] else None
-        if x is None:
-            continue
-        reg = Region((1.0, 1.0 + 2 * a), x=x, y=(0.1, 0.1 + 3 * a))
-        assert PackingFraction(region=reg).compute(b).phi == pytest.approx(PHI_CP, abs=1e-10)
+    L = b.box[0]
+    c = np.array(b.sphere_centers)
+    c[:, 0] = np.mod(c[:, 0] + shift, L)
+    b = Bed(c, b.sphere_radii, box=b.box, periodic=(True, True))
+    assert np.any(c[:, 0] + 0.5 > L) or np.any(c[:, 0] - 0.5 < 0)
+    for x0 in (0.0, 0.37, L - 2 * a):
+        reg = Region((1.0, 1.0 + 2 * a), x=(x0, x0 + 2 * a), y=(0.1, 0.1 + 3 * a))
+        assert PackingFraction(region=reg).compute(b).phi == pytest.approx(PHI_CP, abs=1e-10), x0
+
+
+@pytest.mark.xfail(strict=True, reason="a lateral region crossing x = Lx is neither refused nor "
+                   "wrapped: it measures 0.4628 instead of 0.7405")
+def test_region_across_the_periodic_boundary_is_refused():
+    # Region's contract: on a periodic axis 0 <= x0 < x1 <= Lx (wrapped coordinates)
+    b = fcc_bed((4, 4, 8))
+    a = b.meta["cell"][0]
+    reg = Region((1.0, 1.0 + 2 * a), x=(b.box[0] - a, b.box[0] + a), y=(0.1, 0.1 + 3 * a))
+    with pytest.raises(ValueError, match="x"):
+        PackingFraction(region=reg).compute(b)
 
 
 def test_block_error_of_disordered_bed_and_consistency():
