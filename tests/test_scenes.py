@@ -290,11 +290,13 @@ def test_release_coinciding_with_a_sphere_contact():
 
 
 def test_duplicated_fixed_sphere():
-    try:
-        sc = Scene.periodic_box(SPHERE, 1, (10, 10), fixed_centers=[[5, 5, 0.5], [5, 5, 0.5]], fixed_radii=[0.5, 0.5])
-    except ValueError as exc:
-        assert "duplicate" in str(exc)
-        return
+    # one fixed sphere given twice would be two pivots at one point (no rotation axis): the
+    # scene refuses it and names the centre, before any deposition
+    with pytest.raises(ValueError, match=r"duplicate centre \[5\.0, 5\.0, 0\.5\]"):
+        Scene.periodic_box(SPHERE, 1, (10, 10), fixed_centers=[[5, 5, 0.5], [1, 1, 0.5], [5, 5, 0.5]],
+                           fixed_radii=[0.5, 0.5, 0.5])
+    # distinct centres are accepted, and the body rolls off the single fixed sphere
+    sc = Scene.periodic_box(SPHERE, 1, (10, 10), fixed_centers=[[5, 5, 0.5], [1, 1, 0.5]], fixed_radii=[0.5, 0.5])
     p, _ = run(sc, [[5.2, 5.0]])
     np.testing.assert_allclose(p.body_com[0], [6.0, 5.0, 0.5], atol=1e-9)
 
