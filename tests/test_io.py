@@ -181,18 +181,19 @@ def test_empty_packing(tmp_path):
     assert write_csv(p, tmp_path / "e.csv").read_text() == "body,template,x,y,z,radius\n"
 
 
-def test_real_packing_if_available(tmp_path):
-    packing = pytest.importorskip("sdbd.packing")
+def test_real_packing(tmp_path):
+    """The writers take a real ``sdbd.Packing`` as well as a duck-typed one."""
+    from sdbd.packing import Packing
     from sdbd.templates import rod, sphere
 
     f = fake_packing()
-    try:
-        pk = packing.Packing(
-            f.sphere_centers, f.sphere_radii, f.sphere_body, f.body_template,
-            body_com=np.zeros((3, 3)), body_quat=np.tile([1.0, 0, 0, 0], (3, 1)),
-            box=f.box, periodic=f.periodic, templates=[sphere(), rod(2)],
-        )
-    except TypeError as exc:  # constructor still changing upstream
-        pytest.skip(f"Packing constructor signature differs: {exc}")
+    pk = Packing(
+        f.sphere_centers, f.sphere_radii, f.sphere_body, f.body_template,
+        body_com=np.zeros((3, 3)), body_quat=np.tile([1.0, 0, 0, 0], (3, 1)),
+        box=f.box, periodic=f.periodic, templates=[sphere(), rod(2)],
+    )
     data = np.loadtxt(write(pk, tmp_path / "r.csv"), delimiter=",", skiprows=1)
+    np.testing.assert_array_equal(data[:, 0], f.sphere_body)
+    np.testing.assert_array_equal(data[:, 1], f.body_template[f.sphere_body])
     np.testing.assert_array_equal(data[:, 2:5], f.sphere_centers)
+    np.testing.assert_array_equal(data[:, 5], f.sphere_radii)

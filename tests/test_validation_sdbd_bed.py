@@ -12,16 +12,14 @@ pytestmark = pytest.mark.slow
 
 @pytest.fixture(scope="module")
 def packing():
-    dep = pytest.importorskip("sdbd.deposit")
+    # a DepositionError here is a failure of the engine on its reference scene, never a skip
+    from sdbd.deposit import deposit
     from sdbd.scene import Component, Scene
     from sdbd.templates import parse_shape
 
     scene = Scene.periodic_box([Component(parse_shape("sphere"), 1.0)], 6000, base=(15.0, 15.0),
                                seed=0)
-    try:
-        return dep.deposit(scene)
-    except dep.DepositionError as exc:  # the engine's problem, not the measurement's
-        pytest.skip(f"deposition failed: {exc}")
+    return deposit(scene)
 
 
 def test_sdbd_monodisperse_reference_values(packing, tmp_path):
