@@ -16,7 +16,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import assume, event, given, settings
+from hypothesis import assume, event, example, given, settings
 from hypothesis import strategies as st
 
 import naive
@@ -236,62 +236,82 @@ def test_velocity_and_contact_rates_are_derivatives(body, kind_pick):
 
 
 # ------------------------------------------------------------------------ build_motion
+def _groove_against_wall():
+    """A sphere on two fixed spheres whose centres are, like its own, in the plane x = 0.5,
+    touching the wall x = 0: c is exactly above the groove axis (both senses equal to first
+    order) and one sense pushes into the wall."""
+    s1, s2 = np.array([0.5, 4.5, 0.5]), np.array([0.5, 5.5, 0.5])
+    p = np.array([0.5, 5.0, 0.5 + math.sqrt(0.75)])
+    return Body(p, [p], [0.5], [(0, ("s", s1, 0.5)), (0, ("s", s2, 0.5)), (0, ("w", np.array([1.0, 0, 0]), 0.0))])
+
+
+def _corner_on_top():
+    """A sphere on top of a fixed sphere in the corner of the walls x = 0 and y = 0: every
+    horizontal swing is equally steep (c exactly above the pivot); the ones away from both
+    walls are allowed."""
+    s = np.array([0.5, 0.5, 0.5])
+    p = np.array([0.5, 0.5, 1.5])
+    return Body(p, [p], [0.5], [(0, ("s", s, 0.5)), (0, ("w", np.array([1.0, 0, 0]), 0.0)),
+                                (0, ("w", np.array([0.0, 1.0, 0]), 0.0))])
+
+
 @settings(max_examples=EX)
 @given(body=bodies(max_pivots=4))
+@example(body=_groove_against_wall())
+@example(body=_corner_on_top())
 def test_build_motion_table(body):
     """Every motion keeps its pivots' contacts closed, has the axis of the model's table and
-    (when its sense is decided to first order) lowers ``c``."""
-    ez = np.array([0.0, 0.0, 1.0])
+    (when its sense is decided to first order) lowers ``c``. The two examples build every
+    kind: a sphere in a groove against a wall (0-4) and on a sphere in a corner (0, 1, 3, 5)."""
     for g1 in range(-1, body.ng):
-        for g2 in range(g1 + 1, body.ng) if g1 >= 0 else [-1]:
+        # g2 = -1: the one-pivot motions (swing, slide), g2 > g1: the pairs
+        for g2 in [-1, *range(g1 + 1, body.ng)] if g1 >= 0 else [-1]:
             if g1 < 0:
                 kind, a, b = 0, -1, -1
             elif g2 < 0:
                 kind, a, b = (1 if body.g_other[g1] >= 0 else 4), g1, -1
             else:
                 kind, a, b = MO.pair_kind(g1, g2, body.g_other)
-            if True:
-                ok, mv = MO.build_motion(kind, a, b, body.g_other, body.g_sx, body.g_sy, body.fpos, body.walls,
-                                         body.c, body.P, body.A, body.m, TOL, RNG.stream(0, 0, 0))
-                if not ok:
-                    continue
-                mv = np.array(mv, float)
-                u = mv[1:4]
-                assert abs(np.linalg.norm(u) - 1) < 1e-12
-                mo = _kernel_motion(kind, a, b, mv)
-                if kind == 1:
-                    s = body.fpos[body.g_other[a]]
-                    assert abs(u[2]) == 0.0 and np.allclose(mv[4:7], s)
-                    if not mv[8]:
-                        assert abs(np.dot(u, body.c - s)) < 1e-12 * (1 + np.linalg.norm(body.c - s))
-                elif kind == 2:
-                    s1, s2 = body.fpos[body.g_other[a]], body.fpos[body.g_other[b]]
-                    assert abs(abs(np.dot(u, (s2 - s1) / np.linalg.norm(s2 - s1))) - 1) < 1e-12
-                elif kind == 3:
-                    m = body.walls[-1 - body.g_other[b], :3]
-                    assert abs(abs(np.dot(u, m)) - 1) < 1e-12
-                elif kind == 4:
-                    m = body.walls[-1 - body.g_other[a], :3]
-                    assert abs(np.dot(u, m)) < 1e-12 and u[2] < 0
-                elif kind == 5:
-                    m1, m2 = body.walls[-1 - body.g_other[a], :3], body.walls[-1 - body.g_other[b], :3]
-                    assert abs(np.dot(u, m1)) < 1e-12 and abs(np.dot(u, m2)) < 1e-12 and u[2] <= 0
-                # kept contacts stay closed under a finite step of the motion
-                step = 0.05 if mv[0] else 0.05 * body.bscale
-                for k in range(body.nk):
-                    if body.ck_group[k] in (a, b):
-                        i = body.ck_sphere[k]
-                        g = naive.contact_gap(body.P, body.A, i, body.contacts[k][1], mo.apply(body.P[i], step))
-                        assert abs(g) < 1e-12
-                # the sense lowers c to first order, unless it was drawn (a tie). Checked on the
-                # velocity itself: a finite step can be dominated by the second-order term when
-                # the first-order rate is tiny (seen: c 2.6e-10 off the vertical plane of a
-                # horizontal axis and below it; a 1e-6 step raised c by 1e-13, second order)
-                if not mv[8] and kind in (1, 2, 3):
-                    v = np.cross(u, body.c - mv[4:7])
-                    assert v[2] <= 1e-12 * np.linalg.norm(v), (kind, v)
-                    if kind in (4, 5):
-                        assert u[2] <= 0
+            ok, mv = MO.build_motion(kind, a, b, body.g_other, body.g_sx, body.g_sy, body.fpos, body.walls,
+                                     body.c, body.P, body.A, body.m, TOL, RNG.stream(0, 0, 0))
+            if not ok:
+                continue
+            mv = np.array(mv, float)
+            u = mv[1:4]
+            assert abs(np.linalg.norm(u) - 1) < 1e-12
+            mo = _kernel_motion(kind, a, b, mv)
+            if kind == 1:
+                s = body.fpos[body.g_other[a]]
+                assert abs(u[2]) == 0.0 and np.allclose(mv[4:7], s)
+                if not mv[8]:
+                    assert abs(np.dot(u, body.c - s)) < 1e-12 * (1 + np.linalg.norm(body.c - s))
+            elif kind == 2:
+                s1, s2 = body.fpos[body.g_other[a]], body.fpos[body.g_other[b]]
+                assert abs(abs(np.dot(u, (s2 - s1) / np.linalg.norm(s2 - s1))) - 1) < 1e-12
+            elif kind == 3:
+                m = body.walls[-1 - body.g_other[b], :3]
+                assert abs(abs(np.dot(u, m)) - 1) < 1e-12
+            elif kind == 4:
+                m = body.walls[-1 - body.g_other[a], :3]
+                assert abs(np.dot(u, m)) < 1e-12 and u[2] < 0
+            elif kind == 5:
+                m1, m2 = body.walls[-1 - body.g_other[a], :3], body.walls[-1 - body.g_other[b], :3]
+                assert abs(np.dot(u, m1)) < 1e-12 and abs(np.dot(u, m2)) < 1e-12 and u[2] <= 0
+            # kept contacts stay closed under a finite step of the motion
+            step = 0.05 if mv[0] else 0.05 * body.bscale
+            for k in range(body.nk):
+                if body.ck_group[k] in (a, b):
+                    i = body.ck_sphere[k]
+                    g = naive.contact_gap(body.P, body.A, i, body.contacts[k][1], mo.apply(body.P[i], step))
+                    assert abs(g) < 1e-12
+            # the sense lowers c to first order, unless it was drawn (a tie). Checked on the
+            # velocity of c itself: a finite step can be dominated by the second-order term
+            # when the first-order rate is tiny (seen: c 2.6e-10 off the vertical plane of a
+            # horizontal axis and below it; a 1e-6 step raised c by 1e-13, second order)
+            if not mv[8]:
+                v = np.cross(u, body.c - mv[4:7]) if mv[0] else u
+                assert v[2] <= 1e-12 * np.linalg.norm(v), (kind, v)
+            event(f"kind {kind} built")
 
 
 # ----------------------------------------------------------------------- select (rule)
@@ -380,25 +400,6 @@ def test_hanging_below_one_pivot_is_stable():
     assert b.select()[0] == -1
 
 
-def _groove_against_wall():
-    """A sphere on two fixed spheres whose centres are, like its own, in the plane x = 0.5,
-    touching the wall x = 0: c is exactly above the groove axis (both senses equal to first
-    order) and one sense pushes into the wall."""
-    s1, s2 = np.array([0.5, 4.5, 0.5]), np.array([0.5, 5.5, 0.5])
-    p = np.array([0.5, 5.0, 0.5 + math.sqrt(0.75)])
-    return Body(p, [p], [0.5], [(0, ("s", s1, 0.5)), (0, ("s", s2, 0.5)), (0, ("w", np.array([1.0, 0, 0]), 0.0))])
-
-
-def _corner_on_top():
-    """A sphere on top of a fixed sphere in the corner of the walls x = 0 and y = 0: every
-    horizontal swing is equally steep (c exactly above the pivot); the ones away from both
-    walls are allowed."""
-    s = np.array([0.5, 0.5, 0.5])
-    p = np.array([0.5, 0.5, 1.5])
-    return Body(p, [p], [0.5], [(0, ("s", s, 0.5)), (0, ("w", np.array([1.0, 0, 0]), 0.0)),
-                                (0, ("w", np.array([0.0, 1.0, 0]), 0.0))])
-
-
 def test_degenerate_choices_are_allowed_motions():
     """Where the axis or sense is a tie, whatever the kernel draws must be an allowed motion."""
     for make in (_groove_against_wall, _corner_on_top):
@@ -427,25 +428,35 @@ def test_select_is_deterministic_per_stream():
 
 
 def test_select_py_func_agrees():
-    """The plain-Python ``select`` (``.py_func``) makes the same choice as the jitted one."""
+    """The plain-Python ``select`` (``.py_func``) makes the same choice, with the same motion
+    and counters, as the jitted one, on bodies of one to three spheres resting on zero to
+    three fixed spheres (free fall, swings, rolls in a groove, rest) and on the two tied scenes,
+    where the axis or the sense is drawn from the stream."""
     rng = np.random.default_rng(5)
     sel = naive.pyfunc(MO.select)
-    n = 0
-    for _ in range(60):
-        m = 1
-        p = rng.uniform(-1, 1, 3) + [0, 0, 3]
+    kinds = []
+    for case in range(60):
+        m = 1 + case % 3
+        c = rng.uniform(-1, 1, 3) + [0, 0, 3]
+        P = np.array([c + (rng.uniform(-0.4, 0.4, 3) if i else 0.0) for i in range(m)])
         contacts = []
         for _ in range(rng.integers(0, 4)):
+            i = int(rng.integers(0, m))
             nn = rng.normal(size=3)
             nn[2] = -abs(nn[2])
             nn /= np.linalg.norm(nn)
-            contacts.append((0, ("s", p + nn, 0.5)))
-        b = Body(p, [p], [0.5], contacts)
+            contacts.append((i, ("s", P[i] + nn, 0.5)))
+        b = Body(c, P, [0.5] * m, contacts)
+        if case < 16:  # ties: the axis or the sense is drawn from the stream
+            b = (_groove_against_wall, _corner_on_top)[case % 2]()
         args = (b.c, b.P, b.A, b.m, b.ck_sphere, b.ck_other, b.ck_sx, b.ck_sy, b.ck_group, b.nk, b.g_other, b.g_sx,
                 b.g_sy, b.ng, b.fpos, b.frad, b.walls, b.bscale, TOL, TOL, TRIAL)
-        r1 = MO.select(*args, RNG.stream(0, 0, 0), np.zeros(MO.N_COUNTERS, np.int64))
-        r2 = sel(*args, RNG.stream(0, 0, 0), np.zeros(MO.N_COUNTERS, np.int64))
-        assert r1[:3] == r2[:3]
+        cnt1, cnt2 = np.zeros(MO.N_COUNTERS, np.int64), np.zeros(MO.N_COUNTERS, np.int64)
+        r1 = MO.select(*args, RNG.stream(case, 0, 0), cnt1)
+        r2 = sel(*args, RNG.stream(case, 0, 0), cnt2)
+        assert r1[:3] == r2[:3], case
         np.testing.assert_allclose(np.array(r1[3], float), np.array(r2[3], float), rtol=0, atol=1e-14)
-        n += m
-    assert n == 60
+        np.testing.assert_array_equal(cnt1, cnt2)
+        kinds.append(int(r1[0]))
+    # the cases are not all one kind of choice
+    assert {-1, 0, 1, 2} <= set(kinds), sorted(set(kinds))
