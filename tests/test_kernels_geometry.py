@@ -18,6 +18,7 @@ Tolerances
 from __future__ import annotations
 
 import math
+import zlib
 
 import numpy as np
 import pytest
@@ -690,10 +691,13 @@ def test_py_func_matches_jit(fn):
     f = getattr(G, fn)
     pf = naive.pyfunc(f)
     nargs = pf.__code__.co_argcount
-    rng = np.random.default_rng(hash(fn) % 2**32)
+    rng = np.random.default_rng(zlib.crc32(fn.encode()))  # stable across processes, unlike hash()
+    finite = 0
     for _ in range(200):
         args = list(rng.uniform(-2, 2, size=nargs))
         if fn != "first_upcrossing":
             args[-1] = abs(args[-1]) * 3.5 if "angle" in fn else args[-1]
         x, y = f(*args), pf(*args)
         assert (math.isinf(x) and math.isinf(y)) or abs(x - y) <= 1e-13 * (1 + abs(x)), (fn, args, x, y)
+        finite += math.isfinite(x)
+    assert finite >= 10, f"{fn}: only {finite} of 200 random cases have an event"
