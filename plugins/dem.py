@@ -23,6 +23,9 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.spatial.transform import Rotation
+
+from sdbd.verify import quaternion_matrix
 
 from .base import BlowUp, DEMSettings, EngineError, MAX_DT_FRACTION, UnstableSettingsError
 
@@ -370,39 +373,19 @@ def random_quaternions(n: int, rng: np.random.Generator) -> np.ndarray:
 
 
 def quat_to_matrix(q: np.ndarray) -> np.ndarray:
-    """(..., 4) quaternions (w, x, y, z) → (..., 3, 3) rotation matrices."""
-    q = np.asarray(q, dtype=float)
-    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
-    w, x, y, z = np.moveaxis(q, -1, 0)
-    return np.stack([
-        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
-        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
-        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
-    ], -2)
+    """(..., 4) quaternions (w, x, y, z), normalised first → (..., 3, 3) rotation matrices."""
+    return quaternion_matrix(q)
 
 
 def matrix_to_quat(r: np.ndarray) -> np.ndarray:
-    """(..., 3, 3) rotation matrices → (..., 4) unit quaternions (w, x, y, z), ``w >= 0``."""
+    """(..., 3, 3) rotation matrices → (..., 4) unit quaternions (w, x, y, z), ``w >= 0``
+    (of a matrix that is not exactly orthogonal: the nearest rotation's)."""
     r = np.asarray(r, dtype=float)
     shp = r.shape[:-2]
-    r = r.reshape(-1, 3, 3)
-    # symmetric 4x4 (Bar-Itzhack): the eigenvector of the largest eigenvalue is the quaternion
-    k = np.empty((len(r), 4, 4))
-    rxx, rxy, rxz = r[:, 0, 0], r[:, 0, 1], r[:, 0, 2]
-    ryx, ryy, ryz = r[:, 1, 0], r[:, 1, 1], r[:, 1, 2]
-    rzx, rzy, rzz = r[:, 2, 0], r[:, 2, 1], r[:, 2, 2]
-    k[:, 0, 0] = rxx + ryy + rzz
-    k[:, 0, 1] = k[:, 1, 0] = rzy - ryz
-    k[:, 0, 2] = k[:, 2, 0] = rxz - rzx
-    k[:, 0, 3] = k[:, 3, 0] = ryx - rxy
-    k[:, 1, 1] = rxx - ryy - rzz
-    k[:, 1, 2] = k[:, 2, 1] = rxy + ryx
-    k[:, 1, 3] = k[:, 3, 1] = rxz + rzx
-    k[:, 2, 2] = ryy - rxx - rzz
-    k[:, 2, 3] = k[:, 3, 2] = ryz + rzy
-    k[:, 3, 3] = rzz - rxx - ryy
-    w, v = np.linalg.eigh(k / 3.0)
-    q = v[:, :, -1]
+    flat = r.reshape(-1, 3, 3)
+    if len(flat) == 0:
+        return np.empty(shp + (4,))
+    q = Rotation.from_matrix(flat).as_quat()[:, [3, 0, 1, 2]]  # scipy's are scalar-last
     q *= np.where(q[:, :1] < 0, -1.0, 1.0)
     return q.reshape(shp + (4,))
 

@@ -31,6 +31,7 @@ from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 __all__ = [
     "Template",
@@ -244,21 +245,12 @@ def _cube_to_ball(u: np.ndarray) -> np.ndarray:
 
 
 def _random_rotations(n: int, rng: np.random.Generator) -> np.ndarray:
-    """``n`` rotation matrices, uniform on SO(3), shape ``(n, 3, 3)``."""
+    """``n`` rotation matrices, uniform on SO(3) (normalised Gaussian quaternions), shape
+    ``(n, 3, 3)``."""
     q = rng.normal(size=(n, 4))
     q /= np.linalg.norm(q, axis=1, keepdims=True)
-    w, x, y, z = q.T
-    R = np.empty((n, 3, 3))
-    R[:, 0, 0] = 1 - 2 * (y * y + z * z)
-    R[:, 0, 1] = 2 * (x * y - w * z)
-    R[:, 0, 2] = 2 * (x * z + w * y)
-    R[:, 1, 0] = 2 * (x * y + w * z)
-    R[:, 1, 1] = 1 - 2 * (x * x + z * z)
-    R[:, 1, 2] = 2 * (y * z - w * x)
-    R[:, 2, 0] = 2 * (x * z - w * y)
-    R[:, 2, 1] = 2 * (y * z + w * x)
-    R[:, 2, 2] = 1 - 2 * (x * x + y * y)
-    return R
+    # the draws are read as scalar-first (w, x, y, z); scipy's quaternions are scalar-last
+    return Rotation.from_quat(q[:, [1, 2, 3, 0]]).as_matrix()
 
 
 def _feature_matrix(p: np.ndarray) -> np.ndarray:

@@ -65,6 +65,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.spatial import cKDTree
+from scipy.spatial.transform import Rotation
 
 __all__ = ["VerifyReport", "RigidityReport", "check_packing", "check_rigidity", "quaternion_matrix", "top_slab"]
 
@@ -224,26 +225,20 @@ def quaternion_matrix(q) -> np.ndarray:
     Parameters
     ----------
     q : (..., 4) array_like
+        Scalar-first quaternions, normalised first (a zero quaternion is an error).
 
     Returns
     -------
     (..., 3, 3) ndarray
-        The quaternions are normalised first.
     """
     q = np.asarray(q, dtype=float)
-    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
-    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    r = np.empty(q.shape[:-1] + (3, 3))
-    r[..., 0, 0] = 1 - 2 * (y * y + z * z)
-    r[..., 0, 1] = 2 * (x * y - w * z)
-    r[..., 0, 2] = 2 * (x * z + w * y)
-    r[..., 1, 0] = 2 * (x * y + w * z)
-    r[..., 1, 1] = 1 - 2 * (x * x + z * z)
-    r[..., 1, 2] = 2 * (y * z - w * x)
-    r[..., 2, 0] = 2 * (x * z - w * y)
-    r[..., 2, 1] = 2 * (y * z + w * x)
-    r[..., 2, 2] = 1 - 2 * (x * x + y * y)
-    return r
+    if q.ndim == 0 or q.shape[-1] != 4:
+        raise ValueError(f"quaternions need a last axis of length 4, got shape {q.shape}")
+    flat = q.reshape(-1, 4)
+    if len(flat) == 0:
+        return np.empty(q.shape[:-1] + (3, 3))
+    # scipy's quaternions are scalar-last (x, y, z, w)
+    return Rotation.from_quat(flat[:, [1, 2, 3, 0]]).as_matrix().reshape(q.shape[:-1] + (3, 3))
 
 
 def _wrap(points: np.ndarray, box: np.ndarray, periodic: np.ndarray) -> np.ndarray:
