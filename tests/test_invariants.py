@@ -14,14 +14,14 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import assume, event, given, settings
+from hypothesis import assume, event, example, given, settings
 from hypothesis import strategies as st
 
 import naive
 import sdbd
 from sdbd import Packing, Scene, Template, Wall, parse_shape
 from sdbd.verify import check_packing, check_rigidity, quaternion_matrix
-from test_kernels_motion import bodies, pockets
+from test_kernels_motion import _corner_on_top, _groove_against_wall, bodies, pockets, ties
 
 S = parse_shape
 
@@ -339,15 +339,19 @@ def test_checker_rigidity_detects_a_displaced_sphere():
         assert np.allclose(RR, naive.quat_matrix_scipy(qq / np.linalg.norm(qq)), atol=1e-14)
 
 
-@settings(max_examples=40)
-@given(body=st.one_of(bodies(max_pivots=4), pockets()))
+@settings(max_examples=60)
+@given(body=st.one_of(bodies(max_pivots=4), pockets(), ties()))
+@example(body=_groove_against_wall())
+@example(body=_corner_on_top())
 def test_checker_agrees_with_the_engine_rule_on_random_bodies(body):
     """One body with exactly touching fixed spheres and walls, as a packing: the checker calls
-    it stable exactly when the kernel's ``select`` finds no motion (examples where the naive
-    finite test is undecided, or where a sense tie hits the known engine bug, are skipped)."""
+    it stable exactly when the kernel's ``select`` finds no motion, tied and degenerate
+    positions included (``ties()`` and the two examples)."""
     best, verdicts, _, _ = naive.select(body.c, body.P, body.A, body.contacts)
-    assume(all(v["allowed"] is not None and "degenerate" not in mo.label for mo, v in verdicts))
-    assume(not any("other sense" in mo.label and v["allowed"] for mo, v in verdicts))
+    if not all(v["allowed"] is not None and "degenerate" not in mo.label for mo, v in verdicts):
+        event("naive test undecided or degenerate")
+    if any("other sense" in mo.label and v["allowed"] for mo, v in verdicts):
+        event("tied sense")
     kind = body.select(0)[0]
     fpos = body.fpos if len(body.frad) else None
     p = Packing(body.P, body.A, np.zeros(body.m, np.int64), [0], [body.c], [[1.0, 0, 0, 0]], (50.0, 50.0),

@@ -33,12 +33,11 @@ coord = st.floats(-2.0, 2.0, allow_nan=False, allow_infinity=False)
 
 @st.composite
 def unit(draw, zmin=-1.0):
-    v = np.array([draw(coord), draw(coord), draw(coord)])
-    n = np.linalg.norm(v)
-    assume(n > 0.1)
-    v = v / n
-    assume(v[2] >= zmin)
-    return v
+    """A unit vector with ``z >= zmin``, uniform on that cap (drawn, not filtered)."""
+    z = draw(st.floats(zmin, 1.0))
+    phi = draw(st.floats(0.0, 2 * math.pi))
+    rho = math.sqrt(max(0.0, 1.0 - z * z))
+    return np.array([rho * math.cos(phi), rho * math.sin(phi), z])
 
 
 class Body:
@@ -183,6 +182,46 @@ def pockets(draw):
     return _distinct_pivots(Body(c, P, A, contacts))
 
 
+@st.composite
+def ties(draw):
+    """Bodies in the degenerate positions where engine bugs were found: ``c`` exactly above a
+    single pivot (every horizontal swing axis equally steep) or exactly in the vertical plane
+    of a two-pivot axis (both senses equal to first order), sometimes also touching a wall
+    that blocks some of the tied choices; one to three spheres, ``c`` on the tie."""
+    A = draw(st.floats(0.3, 0.7))
+    s1 = np.array([draw(coord), draw(coord), 0.0])
+    b1 = draw(st.floats(0.3, 1.0))
+    if draw(st.booleans()):
+        # c straight above the pivot s1
+        p = s1 + np.array([0.0, 0.0, A + b1])
+        contacts = [(0, ("s", s1, b1))]
+    else:
+        # a second fixed sphere; the body sphere in the vertical plane through s1 s2, above the axis
+        az = draw(st.floats(0.0, 2 * math.pi))
+        b2 = draw(st.floats(0.3, 1.0))
+        dist = draw(st.floats(0.3, 0.95)) * (2 * A + b1 + b2)
+        h = (1 if draw(st.booleans()) else 0) * draw(st.floats(-0.5, 0.5)) * dist
+        e = np.array([math.cos(az), math.sin(az), 0.0])
+        s2 = s1 + e * math.sqrt(max(dist * dist - h * h, 1e-6)) + np.array([0.0, 0.0, h])
+        d = np.linalg.norm(s2 - s1)
+        t = (s2 - s1) / d
+        r1, r2 = A + b1, A + b2
+        x = (d * d + r1 * r1 - r2 * r2) / (2 * d)  # along the axis from s1
+        assume(r1 * r1 - x * x > 1e-6)
+        up = np.array([0.0, 0.0, 1.0]) - t[2] * t
+        up /= np.linalg.norm(up)
+        p = s1 + x * t + math.sqrt(r1 * r1 - x * x) * up
+        contacts = [(0, ("s", s1, b1)), (0, ("s", s2, b2))]
+    # more body spheres stacked straight above (c stays on the tie's vertical line or plane)
+    m = draw(st.integers(1, 3))
+    P = np.array([p + np.array([0.0, 0.0, 2 * A * 0.9 * i]) for i in range(m)])
+    c = P.mean(axis=0)
+    if draw(st.booleans()):
+        mm = draw(unit(zmin=-0.2))
+        contacts.append((0, ("w", mm, float(mm @ P[0] - A))))
+    return _distinct_pivots(Body(c, P, np.full(m, A), contacts))
+
+
 def _kernel_motion(kind, g1, g2, mv):
     return naive.Motion(kind, g1, g2, mv[0] != 0.0, mv[1:4], mv[4:7], "kernel")
 
@@ -316,7 +355,9 @@ def test_build_motion_table(body):
 
 # ----------------------------------------------------------------------- select (rule)
 @settings(max_examples=2 * EX)
-@given(body=st.one_of(bodies(max_pivots=4), pockets()), seed=st.integers(0, 3))
+@given(body=st.one_of(bodies(max_pivots=4), pockets(), ties()), seed=st.integers(0, 3))
+@example(body=_groove_against_wall(), seed=0)
+@example(body=_corner_on_top(), seed=1)
 def test_select_matches_naive_rule(body, seed):
     best, verdicts, pivots, groups = naive.select(body.c, body.P, body.A, body.contacts)
     kind, g1, g2, mv, counters = body.select(seed)
