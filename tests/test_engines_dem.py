@@ -181,16 +181,27 @@ def test_run_settles_rigid_without_large_overlaps(runs, case):
     assert np.all(packing.body_com[:, :2] >= 0) and np.all(packing.body_com[:, :2] <= BASE)
 
 
+# Bulk φ and body coordination of these 6 x 6 beds (margin 1 d), measured with both engines in
+# both containers (DEMSettings() defaults, friction 0.5): spheres φ 0.576-0.591 (standard errors
+# up to 0.010), Z 4.58-4.95; rod:2 φ 0.565-0.578 (up to 0.018), Z 6.43-6.90 (up to 0.19);
+# rod:3 φ 0.494-0.526 (up to 0.023), Z 6.09-7.09 (up to 0.61). The windows are the measured
+# range widened by about two of the largest standard errors; spheres stay inside the frictional
+# random packings (random loose ~0.55 to random close 0.64; 4 < Z < 6 between the frictional and
+# the frictionless isostatic limits).
+PHI_WINDOW = {"sphere": (0.55, 0.62), "rod:2": (0.53, 0.61), "rod:3": (0.45, 0.57)}
+Z_BODY_WINDOW = {"sphere": (4.3, 5.4), "rod:2": (6.0, 7.4), "rod:3": (5.0, 8.0)}
+
+
 @pytest.mark.parametrize("case", CASES, ids=["-".join(c) for c in CASES])
 def test_phi_and_z_measured_by_validation(runs, case, tmp_path):
     packing, _ = runs.get(case)
     m = validation.measure(packing, margin=1.0)
     phi, z = m["phi_bulk"], m["z_body"]
     shape = case[1]
-    assert 0.45 < phi < 0.70, phi
-    if shape == "sphere":
-        assert 4.0 < m["z_sphere"] < 7.5
-    assert 3.0 < z < 14.0, z
+    lo, hi = PHI_WINDOW[shape]
+    assert lo < phi < hi, phi
+    lo, hi = Z_BODY_WINDOW[shape]
+    assert lo < z < hi, z
     # the same through the .npz file every engine writes
     p = tmp_path / "bed.npz"
     packing.save(p)
