@@ -511,9 +511,7 @@ def test_wall_release_angle(c, p, s, m, tm):
 def test_wall_release_angle_about_minus_the_normal(c, p, s, m, tm):
     """The rotation of a (sphere pivot, wall) motion may be about ``-m`` (the sense lowering
     ``c``); ``wall_release_angle_about`` takes that axis."""
-    f = getattr(G, "wall_release_angle_about", None)
-    if f is None:
-        pytest.skip("no geometry.wall_release_angle_about in this engine version")
+    f = G.wall_release_angle_about
     assume(_min_horizontal(c, s, m) > 0.05)
     rate = naive.wall_release_rate(c, p, s, m, -m)
     assume(abs(rate(0.0)) > 1e-6)
