@@ -97,7 +97,7 @@ class BlowUp(EngineError):
 #: accepted at all.  Above it a Hertzian granular run is not stable in either program.
 MAX_DT_FRACTION = 0.3
 
-INSERTION_MODES = ("batch", "rain")
+INSERTION_MODES = ("top", "batch", "rain")
 END_CRITERIA = ("ke", "unbalanced")
 
 
@@ -115,13 +115,29 @@ class DEMSettings:
     min_steps_per_contact : float
         The Hertz contact time of the hardest expected impact (two of the smallest spheres
         meeting at the largest fall speed) must span at least this many steps.  Default 10.
-    insertion : {"batch", "rain"}
-        ``"batch"``: every body is placed at once, at random non-overlapping positions and
-        random orientations in a region above the floor, then falls.  ``"rain"``: bodies enter
-        one at a time at ``rain_rate`` bodies per second at random positions in a thin layer
-        above the expected bed top.
+    insertion : {"top", "batch", "rain"}
+        How bodies enter; ``"top"`` (default) and ``"batch"`` enter in *rounds*: before each
+        round the bed top ``z_top`` is measured (the highest sphere top among the bodies'
+        spheres slower than half the speed of a body that has fallen ``entry_gap``; the floor
+        when there are none), and the round's bodies enter at random non-overlapping positions
+        and random orientations in a layer whose bottom is ``entry_gap`` body extents above
+        ``z_top``, all at the downward speed ``insert_velocity``.  ``"top"`` uses a layer of
+        ``entry_layer`` (default 1) body extents, ``"batch"`` a cloud of ``entry_layer``
+        (default 10) body extents: in both the largest fall height, in body extents, does not
+        depend on the shape or the number of bodies.  The next round starts when a body from
+        the top of the layer has had the time to fall to ``z_top`` plus one body extent.
+        ``"rain"``: bodies enter one at a time at ``rain_rate`` bodies per second at random
+        positions in a thin layer above a bed top estimated with phi = 0.40.
     insert_fraction : float
-        Batch region size: the bodies' bounding spheres fill this fraction of it.  Default 0.2.
+        Size of a round's region (``"top"``, ``"batch"``): the bodies' bounding spheres fill
+        this fraction of it.  Default 0.2.
+    entry_gap : float
+        ``"top"``/``"batch"``: free height between the bed top and the lowest point of an
+        entering body, in body extents (the largest bounding diameter of the scene's bodies).
+        Default 1.
+    entry_layer : float or None
+        ``"top"``/``"batch"``: height of the layer holding the entering centres, in body
+        extents; default 1 (``"top"``) or 10 (``"batch"``).
     insert_velocity : float
         Initial downward speed of inserted bodies, m/s.  Default 0.1.
     rain_rate : float or None
@@ -191,8 +207,10 @@ class DEMSettings:
 
     dt_fraction: float = 0.1
     min_steps_per_contact: float = 10.0
-    insertion: str = "batch"
+    insertion: str = "top"
     insert_fraction: float = 0.2
+    entry_gap: float = 1.0
+    entry_layer: Optional[float] = None
     insert_velocity: float = 0.1
     rain_rate: Optional[float] = None
     end_criterion: str = "ke"
@@ -236,6 +254,9 @@ class DEMSettings:
             raise ValueError(f"settle_moving_fraction must be in [0, 0.5), got {self.settle_moving_fraction!r}")
         if self.rain_rate is not None:
             positive("rain_rate")
+        positive("entry_gap")
+        if self.entry_layer is not None:
+            positive("entry_layer")
         if self.insert_fraction >= 0.35:
             raise ValueError(f"insert_fraction = {self.insert_fraction} is too dense for random insertion "
                              "of bounding spheres (use < 0.35)")

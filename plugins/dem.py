@@ -43,12 +43,23 @@ __all__ = [
     "matrix_to_quat",
     "random_placement",
     "rain_sequence",
+    "entry_rounds",
+    "round_placement",
+    "simulated_time_limit",
+    "ROUND_MODES",
     "assemble_packing",
     "overlap_stats",
 ]
 
 #: Standard gravity, m/s**2, pointing along -z in every engine.
 GRAVITY = 9.81
+
+#: insertion modes that enter the bodies in rounds above the measured bed top
+ROUND_MODES = ("top", "batch")
+#: layer height of a round, in body extents, when ``DEMSettings.entry_layer`` is not given
+DEFAULT_LAYER = {"top": 1.0, "batch": 10.0}
+#: packing fraction that bounds the bed height from above (domain size, energy bound)
+LOOSE_PHI = 0.2
 
 
 # ----------------------------------------------------------------------------- formulas
@@ -226,6 +237,14 @@ class InsertionPlan:
     mean_mass: float             # kg
     ref_size: float              # m, volume-equivalent diameter of the mean body
     wall_axes: list = field(default_factory=list)
+    # rounds ("top", "batch"; see DEMSettings.insertion), scene units except where stated
+    extent: float = 0.0          # body extent: largest bounding diameter
+    entry_gap: float = 0.0       # bed top -> lowest point of an entering body
+    entry_layer: float = 0.0     # height of the layer holding the entering centres
+    round_size: int = 0          # bodies per round (the last round takes the rest)
+    n_rounds: int = 0
+    round_time: float = 0.0      # s between two rounds
+    slow_speed: float = 0.0      # m/s: spheres slower than this count for the bed top
 
     def to_dict(self) -> dict:
         from dataclasses import asdict
@@ -281,9 +300,13 @@ def insertion_plan(scene, settings: DEMSettings, species: list[Species]) -> Inse
     # of the floor (YADE missed floor contacts of such bodies when the floor is a box bigger than
     # the periodic cell)
     z_lo = base_top + rb + gap
-    if settings.insertion == "batch":
-        height = float((counts * bvols).sum()) / (settings.insert_fraction * area)
-        z_hi = z_lo + max(height, 0.0)
+    rounds = {}
+    if settings.insertion in ROUND_MODES:
+        rounds = _round_plan(scene, settings, rb, area, float(bvols.max()))
+        # the bed top is not known in advance: bound it with a loose packing (phi = 0.2)
+        bed_hi = base_top + total_vol / (area * LOOSE_PHI)
+        z_lo = bed_hi + rounds["entry_gap"] + rb
+        z_hi = z_lo + rounds["entry_layer"]
         rain_rate = rain_interval = None
     else:
         z_lo = bed + 2.0 * rb
@@ -293,6 +316,9 @@ def insertion_plan(scene, settings: DEMSettings, species: list[Species]) -> Inse
     region = (lo[0] - rb, hi[0] + rb, lo[1] - rb, hi[1] + rb, z_lo - rb, z_hi + rb)
     domain_top = max(z_hi, bed) + 4.0 * rb
     fall = z_hi - base_top
+    if rounds:
+        # a body falls at most from the top of the layer to one body extent below the bed top
+        fall = rounds["entry_gap"] + rounds["entry_layer"] + 2.0 * rb + rounds["extent"]
     v_imp = math.sqrt(settings.insert_velocity**2 + 2.0 * GRAVITY * fall * L)
     masses = np.array([rho * v * L**3 for v in vols])
     mean_mass = float((counts * masses).sum() / counts.sum())
@@ -301,7 +327,44 @@ def insertion_plan(scene, settings: DEMSettings, species: list[Species]) -> Inse
     ke_ref = float(counts.sum() * mean_mass * GRAVITY * ref_size)
     return InsertionPlan(settings.insertion, tuple(lo), tuple(hi), cyl, base_top, z_lo, z_hi, region, bed,
                          domain_top, rain_rate, rain_interval, fall, v_imp, energy, ke_ref, mean_mass, ref_size,
-                         [list(w) for w in walls])
+                         [list(w) for w in walls], **rounds)
+
+
+def _fall_time(height_si: float, v0: float) -> float:
+    """Time (s) to fall ``height_si`` metres from the downward speed ``v0`` (m/s)."""
+    return (math.sqrt(v0 * v0 + 2.0 * GRAVITY * height_si) - v0) / GRAVITY
+
+
+def _round_plan(scene, settings: DEMSettings, rb: float, area: float, bounding_volume: float) -> dict:
+    """Round sizes and timing of ``insertion="top"``/``"batch"`` (see :class:`InsertionPlan`)."""
+    L = scene.length_unit
+    extent = 2.0 * rb
+    layer_extents = settings.entry_layer if settings.entry_layer is not None else DEFAULT_LAYER[settings.insertion]
+    gap = settings.entry_gap * extent
+    layer = layer_extents * extent
+    # the region holds whole bodies: centres in the layer, plus one bounding radius below and above
+    size = int(settings.insert_fraction * area * (layer + 2.0 * rb) / bounding_volume)
+    size = max(1, min(size, scene.count))
+    n_rounds = -(-scene.count // size)
+    v0 = settings.insert_velocity
+    # the next round waits until a body entering at the top of the layer has fallen to one body
+    # extent below the bed top: the region is free again, the bed top has been reached
+    round_time = _fall_time((gap + layer + 2.0 * rb + extent) * L, v0)
+    slow = 0.5 * math.sqrt(v0 * v0 + 2.0 * GRAVITY * gap * L)
+    return {"extent": extent, "entry_gap": gap, "entry_layer": layer, "round_size": size, "n_rounds": n_rounds,
+            "round_time": round_time, "slow_speed": slow}
+
+
+def entry_rounds(plan: InsertionPlan, n_bodies: int) -> list[np.ndarray]:
+    """Body indices (insertion order) entering in each round of ``plan``."""
+    if plan.n_rounds < 1:
+        raise ValueError(f"insertion {plan.mode!r} has no rounds")
+    return [np.arange(k, min(k + plan.round_size, n_bodies)) for k in range(0, n_bodies, plan.round_size)]
+
+
+def simulated_time_limit(settings: DEMSettings, plan: InsertionPlan) -> float:
+    """Largest simulated time of a run, s: ``max_time`` after the last round has entered."""
+    return settings.max_time + plan.n_rounds * plan.round_time
 
 
 def settle_speed(settings: DEMSettings, plan: InsertionPlan) -> float:
@@ -473,6 +536,26 @@ def random_placement(scene, plan: InsertionPlan, species: list[Species], body_sp
         placed += 1
     quats = random_quaternions(n, rng)
     return pos, quats
+
+
+def round_placement(scene, plan: InsertionPlan, species: list[Species], body_species: np.ndarray,
+                    rng: np.random.Generator):
+    """Entry poses for the rounds of ``insertion="top"``/``"batch"``, scene units.
+
+    Returns ``offsets`` (N, 3): x, y of each centre and its height above the bottom of the
+    layer of centres (``0 .. plan.entry_layer``), non-overlapping (bounding spheres) within a
+    round; and ``quats`` (N, 4).  An engine places body ``i`` of a round at
+    ``z = z_top + plan.entry_gap + plan.extent / 2 + offsets[i, 2]`` (the offsets are
+    non-overlapping for any common shift).
+    """
+    from dataclasses import replace
+
+    layer = replace(plan, z_lo=0.0, z_hi=plan.entry_layer)
+    offsets = np.empty((len(body_species), 3))
+    quats = np.empty((len(body_species), 4))
+    for idx in entry_rounds(plan, len(body_species)):
+        offsets[idx], quats[idx] = random_placement(scene, layer, species, body_species[idx], rng)
+    return offsets, quats
 
 
 def rain_sequence(scene, plan: InsertionPlan, species: list[Species], body_species: np.ndarray,

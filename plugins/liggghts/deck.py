@@ -13,7 +13,10 @@ What the deck contains, and what it leaves out:
 * ``fix multisphere`` only when a multisphere species exists, ``nve/sphere`` (on the group of
   inserted single spheres) only when a sphere species exists;
 * rolling friction (``epsd``) only when the material has some;
-* insertion: ``insert/pack`` (batch, one fix per species, cumulative ``particles_in_region``) or
+* insertion: rounds (``top``, ``batch``): before each round the bed top is read from a
+  ``reduce max`` of the sphere tops of the slow body spheres, a region is defined from it and
+  ``insert/pack`` (one fix per species, cumulative ``particles_in_region``) fills it; each round
+  prints ``SDBD_ROUND k z_top n_atoms z_min_centre vz_cm`` for the entering atoms.  Or
   ``insert/rate/region`` (rain, one body per insertion event);
 * a settle loop of short ``run`` commands checking the kinetic energy (translational plus
   rotational, by the multisphere computes for bodies) after every ``check_interval``, printing
@@ -29,7 +32,8 @@ from pathlib import Path
 import numpy as np
 
 from ..base import DEMSettings, EngineError
-from ..dem import GRAVITY, end_criterion, insertion_plan, mass_properties, settle_speed, species_plan, time_step
+from ..dem import (GRAVITY, ROUND_MODES, end_criterion, entry_rounds, insertion_plan, mass_properties, settle_speed,
+                   species_plan, time_step)
 
 __all__ = ["build_deck", "write_deck", "DUMP_FILE", "DECK_FILE", "INFO_FILE", "next_prime"]
 
@@ -60,6 +64,62 @@ def _pairs(n: int, value: float) -> str:
     return " ".join([_g(value)] * (n * n))
 
 
+def _insert_keywords(seed: int, tid: int, v0: float) -> str:
+    """FixInsert's own keywords (they come before those of the insert style)."""
+    return (f"seed {seed} distributiontemplate dist_{tid} vel constant 0.0 0.0 {_g(-v0)} orientation random "
+            f"overlapcheck yes all_in yes")
+
+
+def _round_variables(add, plan, L: float):
+    """Region bounds of a round (from ``v_round_top``) and the reductions over its atoms."""
+    # the region of a round holds whole bodies: from entry_gap above the bed top up to the top
+    # of the layer of centres plus one bounding radius
+    add(f"variable round_lo equal v_round_top+{_g(plan.entry_gap * L)}")
+    add(f"variable round_hi equal v_round_top+{_g((plan.entry_gap + plan.entry_layer + plan.extent) * L)}")
+    add("variable is_entering atom (z>v_round_lo)*v_is_body")
+    add("compute entering_n all reduce sum v_is_entering")
+    add("variable z_entering atom z*v_is_entering+(1-v_is_entering)*1.0e30")
+    add("compute entering_zmin all reduce min v_z_entering")
+    add("variable vz_entering_atom atom vz*v_is_entering")
+    add("compute entering_vz all reduce sum v_vz_entering_atom")
+    add("variable n_entering equal c_entering_n")
+    add("variable zmin_entering equal c_entering_zmin")
+    add("variable vz_entering equal c_entering_vz/(c_entering_n+(c_entering_n==0))")
+
+
+def _rounds(add, scene, plan, species, body_species, seed: int, v0: float, dt: float, shape_xy: str) -> dict:
+    """Deck lines of the insertion rounds (unrolled); returns what the deck.json records."""
+    L = scene.length_unit
+    steps = max(1, int(math.ceil(plan.round_time / dt)))
+    counts = []
+    for k, idx in enumerate(entry_rounds(plan, len(body_species))):
+        add(f"# round {k}: {len(idx)} bodies")
+        if k:   # before the first round the bed top is the floor (v_round_top's first value)
+            add("variable round_top equal ${ztop}")
+        add(f"region round_{k} {shape_xy} ${{round_lo}} ${{round_hi}} units box")
+        per = np.bincount(body_species[idx], minlength=len(species))
+        cumulative = 0
+        fixes = []
+        for sp in species:
+            if per[sp.index] == 0:
+                continue
+            tid = sp.index + 1
+            cumulative += int(per[sp.index])
+            grp = "mobile_spheres" if sp.is_sphere else "all"
+            s3 = next_prime(30011 + seed % 100000 + 107 * tid + 7919 * k)
+            add(f"fix insert_{tid} {grp} insert/pack {_insert_keywords(s3, tid, v0)} insert_every once "
+                f"region round_{k} particles_in_region {cumulative} ntry_mc 10000")
+            fixes.append(f"insert_{tid}")
+        add("run 1")
+        add(f'print "SDBD_ROUND {k} ${{round_top}} ${{n_entering}} ${{zmin_entering}} ${{vz_entering}}"')
+        for f in fixes:
+            add(f"unfix {f}")
+        add(f"run {steps} post no")   # set up again: the insertion fixes changed
+        counts.append(per.tolist())
+    return {"round_steps": steps, "round_time_s": steps * dt, "species_per_round": counts,
+            "round_log": "SDBD_ROUND k z_top n_atoms z_min_centre vz_cm (SI)"}
+
+
 def build_deck(scene, settings: DEMSettings | None = None) -> tuple[str, dict]:
     """The deck text and a JSON-serialisable description of everything derived for it."""
     settings = settings or DEMSettings()
@@ -69,7 +129,7 @@ def build_deck(scene, settings: DEMSettings | None = None) -> tuple[str, dict]:
         raise EngineError("LIGGGHTS runs are serial here (two MPI processes inserted only part of the bodies)")
     mat = scene.material
     L = scene.length_unit
-    species, _body_species, sp_info = species_plan(scene, settings)
+    species, body_species, sp_info = species_plan(scene, settings)
     plan = insertion_plan(scene, settings, species)
     ts = time_step(scene, settings, species, plan)
     dt = ts["dt"]
@@ -181,33 +241,28 @@ def build_deck(scene, settings: DEMSettings | None = None) -> tuple[str, dict]:
         add("fix integrate_spheres mobile_spheres nve/sphere")
     # ------------------------------------------------------------------ insertion
     v0 = settings.insert_velocity
+    # the region's shape across z (z bounds appended per region)
     if plan.cylinder is not None:
         cx, cy, R = plan.cylinder
-        reg = (f"region insert_region cylinder z {_g(cx * L)} {_g(cy * L)} {_g(R * L)} "
-               f"{_g(plan.region[4] * L)} {_g(plan.region[5] * L)} units box")
+        shape_xy = f"cylinder z {_g(cx * L)} {_g(cy * L)} {_g(R * L)}"
     else:
-        x0, x1, y0, y1, z0, z1 = plan.region
+        x0, x1, y0, y1 = plan.region[:4]
         if scene.periodic[0]:
             x0, x1 = 0.0, scene.base[0]
         if scene.periodic[1]:
             y0, y1 = 0.0, scene.base[1]
-        reg = (f"region insert_region block {_g(x0 * L)} {_g(x1 * L)} {_g(y0 * L)} {_g(y1 * L)} "
-               f"{_g(z0 * L)} {_g(z1 * L)} units box")
-    add(reg)
+        shape_xy = f"block {_g(x0 * L)} {_g(x1 * L)} {_g(y0 * L)} {_g(y1 * L)}"
+    reg = f"region insert_region {shape_xy} {_g(plan.region[4] * L)} {_g(plan.region[5] * L)} units box"
+    rounds = settings.insertion in ROUND_MODES
+    if not rounds:
+        add(reg)
     rain = {}
-    cumulative = 0
     for sp in species:
         tid = sp.index + 1
         grp = "mobile_spheres" if sp.is_sphere else "all"
         s3 = next_prime(30011 + seed % 100000 + 107 * tid)
-        # FixInsert's own keywords first, then those of the insert style (region, counts, ntry_mc)
-        common = (f"seed {s3} distributiontemplate dist_{tid} vel constant 0.0 0.0 {_g(-v0)} orientation random "
-                  f"overlapcheck yes all_in yes")
-        if settings.insertion == "batch":
-            cumulative += sp.count
-            add(f"fix insert_{tid} {grp} insert/pack {common} insert_every once region insert_region "
-                f"particles_in_region {cumulative} ntry_mc 10000")
-        else:
+        common = _insert_keywords(s3, tid, v0)
+        if not rounds:
             frac = sp.count / scene.count
             every = max(1, int(round(1.0 / (plan.rain_rate * frac * dt))))
             rate = 1.0 / (every * dt)
@@ -232,12 +287,32 @@ def build_deck(scene, settings: DEMSettings | None = None) -> tuple[str, dict]:
     add(f"variable fast atom v_speed>{_g(v_set)}")
     add("compute nfast all reduce sum v_fast")
     add(f"variable moving equal c_nfast/{n_atoms_bodies}")
-    add(f"thermo_style custom step atoms v_ketot c_nfast f_check_dt[1] f_check_dt[2]")
+    if rounds:
+        # the bed top: highest sphere top among the slow spheres of bodies (fixed spheres excluded);
+        # printed by thermo so that the compute is current at the end of every run
+        # (a group would be static: the inserted atoms join "all" only; fixed atoms have the last type)
+        add(f"variable is_body atom type<={len(species)}")
+        add("compute sphere_radius all property/atom radius")
+        add(f"variable slow_top atom (z+c_sphere_radius)*(v_speed<{_g(plan.slow_speed)})*v_is_body")
+        add("compute bed_top all reduce max v_slow_top")
+        base = _g(plan.base_top * L)
+        add(f"variable ztop equal (c_bed_top>{base})*c_bed_top+(c_bed_top<={base})*{base}")
+        # the entering atoms are those above the bottom of the current round's region (group
+        # functions are refused with fix multisphere): their number, lowest centre, mean vz
+        add(f"variable round_top equal {base}")
+        _round_variables(add, plan, L)
+    entering = " c_entering_n c_entering_zmin c_entering_vz" if rounds else ""
+    add(f"thermo_style custom step atoms v_ketot c_nfast f_check_dt[1] f_check_dt[2]"
+        f"{' c_bed_top' if rounds else ''}{entering}")
     add(f"thermo {check_steps}")
     add("thermo_modify lost ignore norm no flush yes")
-    add("run 1")
+    if not rounds:
+        add("run 1")   # the batch/rain fixes insert at step 1 (a run without any atom crashes LIGGGHTS)
+    round_info = {}
+    if rounds:
+        round_info = _rounds(add, scene, plan, species, body_species, seed, v0, dt, shape_xy)
     add(f'print "SDBD_INSERTED ${{natoms}} of {n_atoms_total} atoms"')
-    if settings.insertion == "batch":
+    if rounds:
         add(f'if "${{natoms}} < {n_atoms_total}" then "print \'SDBD_INSERT_SHORT ${{natoms}} {n_atoms_total}\'" '
             f'"jump SELF finish"')
     add("variable nok equal 0")
@@ -247,7 +322,7 @@ def build_deck(scene, settings: DEMSettings | None = None) -> tuple[str, dict]:
     add(f'print "SDBD_CHECK ${{natoms}} ${{ketot}} ${{nok}} ${{moving}}"')
     add(f'if "${{ketot}} > {_g(e_blow)}" then "print \'SDBD_BLOWUP kinetic energy ${{ketot}} J above '
         f'{e_blow:.4e} J\'" "jump SELF finish"')
-    if settings.insertion == "batch":
+    if rounds:
         add(f'if "${{natoms}} < {n_atoms_total}" then "print \'SDBD_LOST ${{natoms}} of {n_atoms_total} atoms left\'" '
             f'"jump SELF finish"')
     cond = f"${{ketot}} < {_g(ke_thr)}"
@@ -288,6 +363,7 @@ def build_deck(scene, settings: DEMSettings | None = None) -> tuple[str, dict]:
         "max_checks": max_checks,
         "insertion": plan.to_dict(),
         "rain": rain,
+        "rounds": round_info,
         "end_criterion": end_criterion(settings, plan, dt, check_steps),
         "energy_blowup_J": e_blow,
         "mass_properties": {"mode": settings.liggghts_mass, "ntry": settings.liggghts_ntry, "species": ms_mass},

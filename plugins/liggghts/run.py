@@ -17,7 +17,8 @@ __all__ = ["executable", "liggghts_version", "run_deck", "LOG_FILE"]
 LOG_FILE = "liggghts.log"
 _CHECK = re.compile(r"^SDBD_CHECK\s+(\d+)\s+(\S+)\s+(\d+)\s+(\S+)")
 _NUM = r"([-+0-9.eE]+|nan|-?inf)"
-_THERMO = re.compile(r"^\s*(\d+)\s+(\d+)\s+" + r"\s+".join([_NUM] * 4) + r"\s*$")
+# step atoms ketot nfast check_dt[1] check_dt[2], then the round columns of insertion "top"/"batch"
+_THERMO = re.compile(r"^\s*(\d+)\s+(\d+)\s+" + r"\s+".join([_NUM] * 4) + r"(?:\s+" + _NUM + r")*\s*$")
 
 
 def executable() -> str | None:

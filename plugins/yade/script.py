@@ -3,7 +3,7 @@
 The script runs under Debian's ``/usr/bin/python3`` inside YADE (``yade -n -j1 -x script.py
 params.json``), so it uses nothing from this package: every number it needs is in
 ``params.json`` (SI units), written next to it.  Only the parts a scene needs are generated: no
-wall code for a scene without walls, no clump code for spheres, no rain code for batch runs, no
+wall code for a scene without walls, no clump code for spheres, no rain code for rounds (``top``, ``batch``), no
 rolling-resistance law without rolling friction.
 
 Model: Hertz–Mindlin contacts (``Ip2_FrictMat_FrictMat_MindlinPhys`` with normal and shear
@@ -30,8 +30,8 @@ from pathlib import Path
 import numpy as np
 
 from ..base import DEMSettings, EngineError
-from ..dem import (GRAVITY, end_criterion, insertion_plan, mass_properties, rain_sequence, random_placement,
-                   settle_speed, species_plan, time_step)
+from ..dem import (GRAVITY, ROUND_MODES, end_criterion, insertion_plan, mass_properties, rain_sequence,
+                   round_placement, settle_speed, simulated_time_limit, species_plan, time_step)
 
 __all__ = ["build_script", "write_script", "SCRIPT_FILE", "PARAMS_FILE", "RESULT_FILE", "SPHERES_FILE"]
 
@@ -100,10 +100,10 @@ for c, r in zip(P["fixed_centers"], P["fixed_radii"]):
 
 _BODY_SPHERE_ONLY = '''
 
-def add_body(k):
+def add_body(k, c0=None):
     sp = P["body_species"][k]
     S = P["species"][sp]
-    bid = O.bodies.append(sphere(P["body_pos"][k], S["radii"][0], material=mat))
+    bid = O.bodies.append(sphere(c0 or P["body_pos"][k], S["radii"][0], material=mat))
     O.bodies[bid].state.vel = Vector3(0, 0, -P["v0"])
     BODIES.append((bid, [bid], sp))
 '''
@@ -135,11 +135,11 @@ def qmat(q):
 MP = RESULT["mass_properties"]
 
 
-def add_body(k):
+def add_body(k, c0=None):
     sp = P["body_species"][k]
     S = P["species"][sp]
     q = P["body_quat"][k]
-    c0 = P["body_pos"][k]
+    c0 = c0 or P["body_pos"][k]
     if S["n"] == 1:
         bid = O.bodies.append(sphere(c0, S["radii"][0], material=mat))
         O.bodies[bid].state.vel = Vector3(0, 0, -P["v0"])
@@ -199,12 +199,6 @@ O.engines = [
 O.dt = P["dt"]
 '''
 
-_BATCH = '''
-for k in range(len(P["body_species"])):
-    add_body(k)
-print("SDBD_INSERTED", len(BODIES), flush=True)
-'''
-
 _RAIN = '''
 NEXT = [0]
 
@@ -218,6 +212,51 @@ def rain():
 
 O.engines = O.engines + [PyRunner(command="rain()", iterPeriod=P["rain_every"])]
 rain()
+'''
+
+_ROUNDS = '''
+ROUND = [0]
+# one row per round: k, time, z_top, entering spheres, lowest entering sphere centre, mean vz of the
+# entering bodies, spheres of earlier rounds already in the round's region (SI)
+RESULT["rounds"] = []
+
+
+def bed_top():
+    """Highest sphere top among the slow spheres of bodies (the floor when there are none)."""
+    v2 = P["slow_speed"] ** 2
+    top = P["base_top"]
+    for _, members, _ in BODIES:
+        for mid in members:
+            b = O.bodies[mid]
+            if b.state.vel.squaredNorm() < v2:
+                top = max(top, b.state.pos[2] + b.shape.radius)
+    return top
+
+
+def enter_round():
+    n = len(P["body_species"])
+    first = ROUND[0] * P["round_size"]
+    if first >= n:
+        return
+    top = bed_top()
+    z0 = top + P["entry_gap"] + P["half_extent"]
+    before = len(BODIES)
+    # spheres already in the round's region (still falling): the round time should leave none
+    in_region = sum(1 for _, members, _ in BODIES for mid in members
+                    if O.bodies[mid].state.pos[2] + O.bodies[mid].shape.radius > top + P["entry_gap"])
+    for i in range(first, min(first + P["round_size"], n)):
+        o = P["body_offset"][i]
+        add_body(i, (o[0], o[1], z0 + o[2]))
+    mids = [mid for _, members, _ in BODIES[before:] for mid in members]
+    zmin = min(O.bodies[mid].state.pos[2] for mid in mids)
+    # a clump's members take its velocity at the next step: read the clumps' own
+    vz = sum(O.bodies[cid].state.vel[2] for cid, _, _ in BODIES[before:]) / (len(BODIES) - before)
+    RESULT["rounds"].append([ROUND[0], O.time, top, len(mids), zmin, vz, in_region])
+    ROUND[0] += 1
+
+
+enter_round()
+O.engines = O.engines + [PyRunner(command="enter_round()", iterPeriod=P["round_every"])]
 '''
 
 _LOOP = '''
@@ -299,13 +338,16 @@ def build_script(scene, settings: DEMSettings | None = None) -> tuple[str, dict]
     ts = time_step(scene, settings, species, plan)
     dt = ts["dt"]
     rng = np.random.default_rng([settings.engine_seed(scene), 0x7ADE])
-    if settings.insertion == "batch":
-        pos, quat = random_placement(scene, plan, species, body_species, rng)
-        times = None
+    rounds = settings.insertion in ROUND_MODES
+    times = None
+    if rounds:
+        pos, quat = round_placement(scene, plan, species, body_species, rng)
     else:
         pos, quat, times = rain_sequence(scene, plan, species, body_species, rng, settings.insert_velocity)
     check_steps = max(1, int(round(settings.check_interval / dt)))
-    max_checks = int(math.ceil(settings.max_time / (check_steps * dt)))
+    # the settle checks run from the start: the rounds' time is added to max_time
+    max_time = simulated_time_limit(settings, plan) if rounds else settings.max_time
+    max_checks = int(math.ceil(max_time / (check_steps * dt)))
     rb = max(sp.bounding_radius for sp in species)
     thick = max(2.0 * rb, 1.0)
     periodic = any(scene.periodic)
@@ -346,7 +388,11 @@ def build_script(scene, settings: DEMSettings | None = None) -> tuple[str, dict]
         "discretization": settings.yade_discretization, "rolling": rolling,
         "periodic": periodic, "cell": cell, "walls": walls,
         "fixed_centers": (scene.fixed_centers * L).tolist(), "fixed_radii": (scene.fixed_radii * L).tolist(),
-        "species": sp_out, "body_species": body_species.tolist(), "body_pos": (pos * L).tolist(),
+        "species": sp_out, "body_species": body_species.tolist(),
+        "body_pos": None if rounds else (pos * L).tolist(), "body_offset": (pos * L).tolist() if rounds else None,
+        "round_size": plan.round_size, "round_every": max(1, int(math.ceil(plan.round_time / dt))),
+        "entry_gap": plan.entry_gap * L, "half_extent": 0.5 * plan.extent * L, "base_top": plan.base_top * L,
+        "slow_speed": plan.slow_speed,
         "body_quat": quat.tolist(), "body_time": None if times is None else times.tolist(),
         "v0": settings.insert_velocity, "check_steps": check_steps, "max_checks": max_checks,
         "criterion": settings.end_criterion,
@@ -368,7 +414,7 @@ def build_script(scene, settings: DEMSettings | None = None) -> tuple[str, dict]
         parts.append(_FIXED)
     parts.append(_BODY_SPHERE_ONLY if only_spheres else _BODY_CLUMPS)
     parts.append(_ENGINES)
-    parts.append(_BATCH if settings.insertion == "batch" else _RAIN)
+    parts.append(_ROUNDS if rounds else _RAIN)
     parts.append(_LOOP)
     script = "".join(parts)
     info = {
