@@ -1,4 +1,5 @@
 """Engine interface, settings, shared DEM formulas and deck/script generation (no program runs)."""
+import dataclasses
 import json
 import math
 import types
@@ -255,17 +256,23 @@ def test_liggghts_refuses_unbalanced_criterion():
         build_deck(_scene(), DEMSettings(end_criterion="unbalanced"))
 
 
-def test_yade_batch_placement_does_not_overlap():
+@pytest.mark.parametrize("mode", ["top", "batch"])
+def test_yade_round_placement_does_not_overlap_within_a_round(mode):
     sc = _scene("rod:3", 80)
-    _, d = build_script(sc)
+    _, d = build_script(sc, DEMSettings(insertion=mode))
     p = d["params"]
-    pos = np.array(p["body_pos"]) / sc.length_unit
+    off = np.array(p["body_offset"]) / sc.length_unit
     rb = sc.templates[0].bounding_radius
-    dd = pos[:, None, :] - pos[None, :, :]
-    dd[..., :2] -= 6.0 * np.round(dd[..., :2] / 6.0)
-    dist = np.linalg.norm(dd, axis=2) + np.eye(len(pos)) * 1e9
-    assert dist.min() >= 2 * rb
-    assert pos[:, 2].min() >= rb
+    layer = {"top": 1.0, "batch": 10.0}[mode] * 2 * rb
+    assert np.all((off[:, 2] >= 0) & (off[:, 2] <= layer))
+    size = p["round_size"]
+    assert 1 < size < len(off)
+    for k in range(0, len(off), size):
+        pos = off[k:k + size]
+        dd = pos[:, None, :] - pos[None, :, :]
+        dd[..., :2] -= 6.0 * np.round(dd[..., :2] / 6.0)
+        dist = np.linalg.norm(dd, axis=2) + np.eye(len(pos)) * 1e9
+        assert dist.min() >= 2 * rb
 
 
 # ------------------------------------------------------------------------ read-back checks
@@ -274,7 +281,11 @@ def _fake_bed(sc, pos_perturb=0.0):
     s = DEMSettings()
     sp, body_sp, _ = dem.species_plan(sc, s)
     plan = dem.insertion_plan(sc, s, sp)
-    pos, quat = dem.random_placement(sc, plan, sp, body_sp, np.random.default_rng(0))
+    # a loose cloud standing on the floor (bounding spheres fill a tenth of it)
+    rb = max(x.bounding_radius for x in sp)
+    height = sc.count * 4.0 / 3.0 * math.pi * rb**3 / (0.1 * sc.base[0] * sc.base[1])
+    cloud = dataclasses.replace(plan, z_lo=rb, z_hi=rb + height)
+    pos, quat = dem.random_placement(sc, cloud, sp, body_sp, np.random.default_rng(0))
     R = dem.quat_to_matrix(quat)
     pts, rad, key, order, spc = [], [], [], [], []
     for k, (p, r, s_) in enumerate(zip(pos, R, body_sp)):
