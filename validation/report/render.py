@@ -57,6 +57,48 @@ def _series_label(r):
     return e
 
 
+#: metrics combined over the seed repeats of a DEM scene
+SEED_METRICS = ("phi_bulk", "z_sphere", "z_body", "S_vertical", "nematic_S")
+
+
+def combine_seeds(rs):
+    """One result standing for the seed repeats ``rs`` of a DEM scene run.
+
+    Each metric is the mean over the seeds that finished; its error is the larger of the
+    standard error of that mean estimated from the seed-to-seed scatter, ``s / sqrt(k)``, and
+    the error the within-bed errors alone give the mean, ``sqrt(sum e_i^2) / k``.  The scatter
+    holds the within-bed noise as well as the differences between pours, so adding both in
+    quadrature would count the within-bed part twice; with three seeds the scatter is itself
+    uncertain (two degrees of freedom), and the second term keeps a small spread from
+    understating the error.  ``seeds`` lists the seeds combined, ``seed_scatter`` the standard
+    deviation of each metric over them.
+    """
+    ok = [r for r in rs if _ok(r)]
+    if len(rs) == 1 or not ok:
+        return rs[0]
+    out = dict(ok[0])
+    out["metrics"] = dict(ok[0].get("metrics") or {})
+    out["seeds"] = [r["task"].get("params", {}).get("seed") for r in ok]
+    out["seed_scatter"] = {}
+    for m in SEED_METRICS:
+        vals = [(_v(r, m), _e(r, m)) for r in ok if _v(r, m) is not None]
+        if not vals:
+            continue
+        v = np.array([a for a, _ in vals])
+        e = np.array([b for _, b in vals])
+        k = len(v)
+        scatter = float(v.std(ddof=1)) if k > 1 else 0.0
+        err = max(scatter / math.sqrt(k), float(np.sqrt(np.sum(e**2))) / k)
+        out["metrics"][m] = {"value": float(v.mean()), "err": err}
+        out["seed_scatter"][m] = scatter
+    walls = [r.get("wall_time") for r in ok if r.get("wall_time") is not None]
+    out["wall_time"] = float(np.mean(walls)) if walls else None
+    if len(ok) < len(rs):
+        out["status"] = "ok"
+        out["notes"] = list(out.get("notes", [])) + [f"{len(rs) - len(ok)} of {len(rs)} seeds did not finish"]
+    return out
+
+
 # ------------------------------------------------------------------------------- figures
 def _scene_figure(out, name, rs):
     """φ_bulk bars, g(r) overlay, φ(z) profiles of one scene."""
@@ -271,6 +313,7 @@ def write_report(out, results, summary, comparison=None):
     dem = {}           # (scene, engine) -> DEM scene result
     stiff = {}         # (engine, scene) -> stiffness results
     sweeps = {}
+    falls = {}         # (engine, scene) -> fall-height series
     for r in results:
         t = r["task"]
         g = t.get("group")
@@ -281,11 +324,14 @@ def write_report(out, results, summary, comparison=None):
             else:
                 main[sc] = r
         elif g == "scene":
-            dem[(sc, t["engine"], t["scene"]["count"])] = r
+            dem.setdefault((sc, t["engine"], t["scene"]["count"]), []).append(r)
+        elif g == "fall":
+            falls.setdefault((t["engine"], sc), []).append(r)
         elif g == "stiffness":
             stiff.setdefault((t["engine"], sc), []).append(r)
         elif g == "sweep":
             sweeps.setdefault((t["engine"], sc), []).append(r)
+    dem = {key: combine_seeds(rs) for key, rs in dem.items()}
     # the E = 1e7 scene runs are the baseline stiffness point
     for (sc, eng, n), r in dem.items():
         if (eng, sc) in stiff and n == stiff[(eng, sc)][0]["task"]["scene"]["count"]:
@@ -323,7 +369,10 @@ def write_report(out, results, summary, comparison=None):
         "Z per sphere counts contacts between spheres of different bodies (gap < 10⁻⁴ d), Z per body counts "
         "bodies touching; S_vert = ⟨P₂(cos θ)⟩ of the body axis with the vertical (−½ all horizontal, "
         "0 isotropic). SDBD rows with 'DEM base' are SDBD beds on the same base and count as the DEM runs "
-        "(same finite-size effects).\n")
+        "(same finite-size effects). DEM rows over several seeds show the mean over the seeds; its error is "
+        "the larger of the standard error of the seed mean from the seed-to-seed scatter (s/√k) and the error "
+        "the within-bed errors alone give the mean (√Σe²/k): the scatter already holds the within-bed noise, "
+        "so a quadrature sum would count it twice, and with three seeds the scatter itself is uncertain.\n")
     add("| scene | engine | N | φ_bulk | Z/sphere | Z/body | S_vert | run time | status |")
     add("|---|---|---|---|---|---|---|---|---|")
     for sc in by_scene:
@@ -336,7 +385,8 @@ def write_report(out, results, summary, comparison=None):
             if r is None:
                 continue
             eng = ENGINE_LABEL[r["task"]["engine"]] + (" (DEM base)" if r["task"].get("params", {}).get("matched")
-                                                        else "")
+                                                        else "") \
+                + (f" ({len(r['seeds'])} seeds)" if r.get("seeds") else "")
             add(f"| {sc} | {eng} | {r['task']['scene']['count']} | {_fmt(_v(r, 'phi_bulk'), _e(r, 'phi_bulk'))} | "
                 f"{_fmt(_v(r, 'z_sphere'), _e(r, 'z_sphere'), 3)} | {_fmt(_v(r, 'z_body'), _e(r, 'z_body'), 3)} | "
                 f"{_fmt(_v(r, 'S_vertical'), _e(r, 'S_vertical'), 3)} | {_t(r.get('wall_time'))} | {r['status']} |")
@@ -366,11 +416,17 @@ def write_report(out, results, summary, comparison=None):
                          f"ΔZ/body = {_fmt_diff(_diff(ref, r, 'z_body'), 3)}"
                          + (f", ΔS_vert = {_fmt_diff(_diff(ref, r, 'S_vertical'), 3)}"
                             if _v(r, "S_vertical") is not None else ""))
+        for (s_, eng, n), r in sorted(dem.items()):
+            lig = dem.get((s_, "liggghts", n))
+            if s_ != sc or eng != "yade" or lig is None or not (_ok(r) and _ok(lig)):
+                continue
+            lines.append(f"- YADE − LIGGGHTS (N = {n}): Δφ_bulk = {_fmt_diff(_diff(lig, r, 'phi_bulk'))}, "
+                         f"ΔZ/sphere = {_fmt_diff(_diff(lig, r, 'z_sphere'), 3)}")
         if lines:
-            add("Differences DEM − SDBD (± combined standard error, significance in σ):\n")
+            add("Differences DEM − SDBD and between the engines (± combined standard error, significance in σ):\n")
             L.extend(lines)
             add("")
-    add(_limit_section(main, matched, dem))
+    add(_limit_section(main, matched, dem, sweeps))
 
     # ------------------------------------------------------------------ 2. error vs time
     add("## 2. Error of φ_bulk against run time\n")
@@ -400,10 +456,11 @@ def write_report(out, results, summary, comparison=None):
     # ------------------------------------------------------------------ 3. sweep
     add("## 3. DEM toward the SDBD limit\n")
     add("SDBD is the limit of no sliding (infinite friction), no rolling, no inertia and frozen-once-stable "
-        "bodies. The sweep raises friction and rolling resistance and replaces the batch pour (all bodies "
-        "placed at once, then falling) by rain (bodies enter one at a time at N per second of simulated time, "
-        "i.e. one body every 2 ms for N = 500, from just above the growing bed), and compares φ_bulk with the "
-        "SDBD bed on the same base and count (band: ± 1 s.e.).\n")
+        "bodies. The sweep raises friction and rolling resistance under the insertion protocols of the DEM runs "
+        "— `top`: rounds of bodies entering one body extent above the measured bed top at 0.1 m/s; `batch`: "
+        "rounds of 10-extent clouds above the bed top; `rain`: one body at a time from a layer above a bed top "
+        "estimated with φ = 0.40 — and compares φ_bulk with the SDBD bed on the same base and count "
+        "(band: ± 1 s.e.).\n")
     fn = _sweep_figure(out, sweeps, matched)
     if fn:
         add(f"![sweep]({fn})\n")
@@ -430,11 +487,14 @@ def write_report(out, results, summary, comparison=None):
                 p = best["task"]["params"]
                 add(f"- {ENGINE_LABEL[eng]} {sc}: closest to SDBD is μ = {p['friction']:g}, μ_roll = "
                     f"{p['rolling_friction']:g}, {p['insertion']}: Δφ = {_fmt_diff(_diff(ref, best, 'phi_bulk'))}"
-                    + (f"; the baseline (μ = 0.5, batch) is at Δφ = {_fmt_diff(_diff(ref, b, 'phi_bulk'))}."
+                    + (f"; the scene run (μ = 0.5, {b['task']['params'].get('protocol', 'batch')}) is at "
+                       f"Δφ = {_fmt_diff(_diff(ref, b, 'phi_bulk'))}."
                        if b is not None and _ok(b) else "."))
         add("")
     else:
         add("No sweep runs in this suite.\n")
+
+    _fall_section(add, out, falls, matched)
 
     # ------------------------------------------------------------------ 4. stiff & extremes
     add("## 4. Stiff and extreme cases\n")
@@ -553,6 +613,95 @@ def write_report(out, results, summary, comparison=None):
     (out / "report.md").write_text("\n".join(L) + "\n")
 
 
+def _fall_figure(out, falls):
+    plt = _plt()
+    keys = sorted(falls)
+    if not keys:
+        return None
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for eng, scene in keys:
+        tops = sorted([r for r in falls[(eng, scene)] if _ok(r) and r["task"]["params"].get("protocol") == "top"],
+                      key=lambda r: r["task"]["params"]["entry_gap"])
+        mk = "o-" if scene.startswith("sphere") else "s--"
+        if tops:
+            ax.errorbar([r["task"]["params"]["entry_gap"] for r in tops], [_v(r, "phi_bulk") for r in tops],
+                        yerr=[_e(r, "phi_bulk") for r in tops], fmt=mk, color=ENGINE_COLORS[eng], capsize=3,
+                        label=f"{ENGINE_LABEL[eng]} {scene}, top")
+        for r in falls[(eng, scene)]:
+            if _ok(r) and r["task"]["params"].get("protocol") == "batch":
+                ax.errorbar([_largest_fall(r)], [_v(r, "phi_bulk")], yerr=[_e(r, "phi_bulk")], fmt=mk[0],
+                            mfc="none", color=ENGINE_COLORS[eng], capsize=3, label=f"{ENGINE_LABEL[eng]} {scene}, batch")
+    ax.set_xscale("log")
+    ax.set_xlabel("entry gap above the bed top (body extents); batch: gap + cloud height")
+    ax.set_ylabel("φ_bulk")
+    ax.set_title("φ_bulk against fall height")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fn = "fall.png"
+    fig.savefig(out / fn, dpi=90)
+    plt.close(fig)
+    return fn
+
+
+def _largest_fall(r):
+    """Largest free fall above the bed top, in body extents (entry gap plus layer of centres)."""
+    ins = (r.get("task") or {}).get("settings") or {}
+    layer = ins.get("entry_layer") or (10.0 if ins.get("insertion") == "batch" else 1.0)
+    return float(ins.get("entry_gap", 1.0)) + float(layer)
+
+
+def _fall_section(add, out, falls, matched):
+    add("### Fall height\n")
+    if not falls:
+        add("No fall-height series in this suite.\n")
+        return
+    add("The same scene entering at growing gaps above the measured bed top (protocol `top`, gap in body extents, "
+        "entry speed 0.1 m/s), and the batch pour (10-extent clouds above the bed top). A body falls at most "
+        "gap + layer of centres (1 extent for `top`, 10 for `batch`) plus the roughness of the bed top. "
+        "SDBD (same base and count) has no impact at all.\n")
+    fn = _fall_figure(out, falls)
+    if fn:
+        add(f"![fall height]({fn})\n")
+    add("| engine | scene | protocol | gap (extents) | largest fall (extents) | φ_bulk | φ − φ_SDBD | Z/sphere | "
+        "run time | status |")
+    add("|---|---|---|---|---|---|---|---|---|---|")
+    for (eng, sc), rs in sorted(falls.items()):
+        ref = matched.get((sc, rs[0]["task"]["scene"]["count"]))
+        for r in sorted(rs, key=_largest_fall):
+            p = r["task"]["params"]
+            d = _diff(ref, r, "phi_bulk") if (ref is not None and _ok(r)) else None
+            add(f"| {ENGINE_LABEL[eng]} | {sc} | {p.get('protocol')} | {p.get('entry_gap', 1.0):g} | "
+                f"{_largest_fall(r):g} | {_fmt(_v(r, 'phi_bulk'), _e(r, 'phi_bulk'))} | {_fmt_diff(d)} | "
+                f"{_fmt(_v(r, 'z_sphere'), _e(r, 'z_sphere'), 3)} | {_t(r.get('wall_time'))} | {r['status']} |")
+    add("")
+    for (eng, sc), rs in sorted(falls.items()):
+        ok = sorted([r for r in rs if _ok(r) and _v(r, "phi_bulk") is not None
+                     and r["task"]["params"].get("protocol") == "top"], key=_largest_fall)
+        if len(ok) >= 2:
+            lo, hi = ok[0], ok[-1]
+            add(f"- {ENGINE_LABEL[eng]} {sc} (top): from a gap of {lo['task']['params']['entry_gap']:g} to "
+                f"{hi['task']['params']['entry_gap']:g} body extents φ_bulk changes by "
+                f"{_fmt_diff(_diff(lo, hi, 'phi_bulk'))}.")
+    add("")
+
+
+def _sphere_friction_series(sweeps):
+    """(engine, scene) -> sphere sweep runs without rolling resistance, by friction."""
+    out = {}
+    for (eng, sc), rs in sweeps.items():
+        if not sc.startswith("sphere"):
+            continue
+        ok = [r for r in rs if _ok(r) and _v(r, "z_sphere") is not None
+              and r["task"]["params"].get("rolling_friction", 0.0) == 0.0]
+        prots = sorted({r["task"]["params"].get("insertion") for r in ok})
+        for prot in prots:
+            series = sorted([r for r in ok if r["task"]["params"].get("insertion") == prot],
+                            key=lambda r: r["task"]["params"]["friction"])
+            if len(series) >= 2:
+                out[(eng, sc, prot)] = series
+    return out
+
+
 def _verdict(d, sign=-1):
     """Prediction ``sign · diff > 0``, judged by its significance."""
     diff, se, z = d
@@ -561,9 +710,10 @@ def _verdict(d, sign=-1):
     return "confirmed (≥ 2σ)" if abs(z) >= 2 else "same sign as predicted, below 2σ: not significant here"
 
 
-def _limit_section(main, matched, dem):
+def _limit_section(main, matched, dem, sweeps=None):
     """What the SDBD limit predicts, tested with the measured numbers."""
     L = ["### What the SDBD limit predicts, and what was measured\n"]
+    sweeps = sweeps or {}
     zb = [(sc, _v(r, "z_body"), _e(r, "z_body")) for sc, r in main.items() if _ok(r) and _v(r, "z_body") is not None]
     if zb:
         L.append("**P1 — isostatic beds.** Every SDBD body freezes on exactly three support contacts (or a wall), and "
@@ -606,10 +756,29 @@ def _limit_section(main, matched, dem):
                              f"(Δ {_fmt_diff(d, 3)}, {_verdict(d)})")
         L.append("; ".join(parts) + ".\n")
     zs = [(f"{sc} (N = {n})", e, r) for (sc, e, n), r in dem.items() if _ok(r) and sc.startswith("sphere")]
-    if zs:
-        L.append("**P4 — spheres: Z = 6 in SDBD against Z < 6 in frictional DEM.** SDBD spheres are isostatic "
-                 "with infinite friction (Z = 6.00, spec); frictional DEM beds are hypostatic-to-isostatic "
-                 "(4 ≤ Z ≤ 6) and reach 6 only as μ → ∞. Measured: "
-                 + "; ".join(f"{ENGINE_LABEL[e]} {sc} Z/sphere {_fmt(_v(r, 'z_sphere'), _e(r, 'z_sphere'), 3)}"
-                             for sc, e, r in zs) + ".\n")
+    series = _sphere_friction_series(sweeps)
+    if zs or series:
+        L.append("**P4 — spheres: Z = 6 in SDBD by counting, not by infinite friction.** A SDBD sphere freezes on "
+                 "exactly three supports and each contact is shared by two spheres, so Z = 2 × 3 = 6 whatever "
+                 "the friction. Frictional DEM packings go the other way with friction: isostatic counting gives "
+                 "Z → 6 for frictionless spheres (μ → 0) and Z → 4 (d + 1) for infinitely rough ones (μ → ∞), "
+                 "so a frictional DEM bed approaches SDBD's Z = 6 as friction vanishes, not as it grows.")
+        if series:
+            parts = []
+            for (eng, sc, prot), rs in sorted(series.items()):
+                z = [(r["task"]["params"]["friction"], _v(r, "z_sphere"), _e(r, "z_sphere")) for r in rs]
+                trend = ("falls" if z[-1][1] < z[0][1] else "rises")
+                parts.append(f"{ENGINE_LABEL[eng]} {sc} ({prot}): Z/sphere "
+                             + ", ".join(f"{_fmt(v, e, 3)} at μ = {mu:g}" for mu, v, e in z)
+                             + f" — it {trend} with μ")
+            falling = sum(1 for (_k, rs) in series.items() if _v(rs[-1], "z_sphere") < _v(rs[0], "z_sphere"))
+            L.append(" Measured in the friction sweep: " + "; ".join(parts) + ". "
+                     + (f"Z decreases from low to high friction in {falling} of {len(series)} series, as the "
+                        "counting argument predicts." if falling == len(series) else
+                        f"Z decreases from low to high friction in only {falling} of {len(series)} series: "
+                        "see the table of section 3."))
+        if zs:
+            L.append(" Scene runs (μ = 0.5): " + "; ".join(
+                f"{ENGINE_LABEL[e]} {sc} Z/sphere {_fmt(_v(r, 'z_sphere'), _e(r, 'z_sphere'), 3)}" for sc, e, r in zs) + ".")
+        L.append("\n")
     return "\n".join(L)

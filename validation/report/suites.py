@@ -20,6 +20,12 @@ __all__ = ["SUITES", "get_suite", "SCENES"]
 
 SEED = 1
 DEM_SEED = 11
+#: seeds of the repeated DEM scene runs of ``full`` (per engine)
+DEM_SEEDS = (11, 12, 13)
+#: the DEM insertion protocol of runs that do not name one (``plugins.DEMSettings.insertion``)
+DEFAULT_PROTOCOL = "top"
+#: entry gaps (body extents) of the fall-height series
+FALL_GAPS = (0.5, 2.0, 10.0, 50.0)
 
 #: the scenes of the issue: name -> (components, SDBD base length for 10⁴ bodies)
 SCENES = {
@@ -66,14 +72,16 @@ def _sdbd(scene_name, count, base=None, group="scene", tag=None, seed=SEED, **kw
 
 
 def _dem(engine, scene_name, count, base, group="scene", tag="", settings=None, material=None,
-         params=None, timeout=1800, expect="ok", checks=None):
-    rec = _recipe(scene_name, count, base, seed=DEM_SEED)
+         params=None, timeout=1800, expect="ok", checks=None, seed=DEM_SEED):
+    rec = _recipe(scene_name, count, base, seed=seed)
     if material:
         rec["material"] = dict(material)
-    spec = {"id": f"{engine}/{scene_name}/n{count}" + (f"/{tag}" if tag else ""), "engine": engine,
-            "scene_name": scene_name, "group": group, "scene": rec, "settings": dict(settings or {}),
+    settings = dict(settings or {})
+    spec = {"id": f"{engine}/{scene_name}/n{count}" + (f"/{tag}" if tag else "") + (f"/s{seed}" if seed != DEM_SEED else ""),
+            "engine": engine, "scene_name": scene_name, "group": group, "scene": rec, "settings": settings,
             "measure": {"rdf": True, "profile": True}, "timeout": timeout, "expect": expect,
-            "params": dict(params or {}, count=count, base=base)}
+            "params": dict(params or {}, count=count, base=base, seed=seed,
+                           protocol=settings.get("insertion", DEFAULT_PROTOCOL))}
     if checks:
         spec["checks"] = checks
     return spec
@@ -124,6 +132,19 @@ def _sweep(engine, scene_name, count, base, frictions, rollings, insertions, tim
                                 material={"friction": mu, "rolling_friction": mur},
                                 params={"friction": mu, "rolling_friction": mur, "insertion": ins},
                                 timeout=timeout))
+    return out
+
+
+def _fall_series(engine, scene_name, count, base, gaps, timeout):
+    """phi against fall height: insertion "top" at growing entry gaps (body extents), and the
+    batch pour (10-extent clouds above the bed top)."""
+    out = []
+    for gap in gaps:
+        out.append(_dem(engine, scene_name, count, base, group="fall", tag=f"top-gap{gap:g}",
+                        settings={"insertion": "top", "entry_gap": gap}, params={"entry_gap": gap, "E": 1e7},
+                        timeout=timeout))
+    out.append(_dem(engine, scene_name, count, base, group="fall", tag="batch", settings={"insertion": "batch"},
+                    params={"entry_gap": 1.0, "E": 1e7}, timeout=timeout))
     return out
 
 
@@ -245,8 +266,13 @@ def full():
     for name, (n, base) in dem_sizes.items():
         tasks.append(_sdbd_matched(name, n, base))
         for engine in ("liggghts", "yade"):
-            tasks.append(_dem(engine, name, n, base, params={"E": 1e7}, timeout=4 * 3600,
-                              checks={"overlap_max": 0.05}, settings=sparse.get(name)))
+            for seed in DEM_SEEDS:   # a chaotic pour: the scene table combines the seeds
+                tasks.append(_dem(engine, name, n, base, params={"E": 1e7}, timeout=4 * 3600,
+                                  checks={"overlap_max": 0.05}, settings=sparse.get(name), seed=seed))
+    # impact energy: the same beds entering at growing gaps above the bed top, and the batch pour
+    for name, n, base in (("sphere-mono", 500, 6.0), ("rod-3", 250, 7.0)):
+        for engine in ("liggghts", "yade"):
+            tasks += _fall_series(engine, name, n, base, FALL_GAPS, timeout=4 * 3600)
     # DEM statistical error against bed size (and wall time)
     for name, sizes in (("sphere-mono", ((500, 6.0), (1000, 8.0), (4000, 14.0))),
                         ("rod-3", ((250, 7.0), (500, 8.0), (2000, 14.0)))):
@@ -257,13 +283,14 @@ def full():
         tasks += _stiffness(engine, "sphere-mono", 500, 6.0, (6, 7, 8, 9, 10), timeout=6 * 3600)
         tasks += _stiffness(engine, "rod-3", 250, 7.0, (6, 7, 8, 9, 10), timeout=6 * 3600)
         tasks += _refusals(engine, "sphere-mono", 500, 6.0)
-    # the DEM-toward-SDBD sweep in LIGGGHTS only: YADE's 22 sweep runs cost ~3× LIGGGHTS' and did
-    # not fit the few-hour budget of this suite on 2 cores (YADE is compared with SDBD and LIGGGHTS
-    # in every scene, the size series and the stiffness series)
+    # the DEM-toward-SDBD sweep: LIGGGHTS in full, YADE (about 3x the cost) at the key settings:
+    # the friction series without rolling resistance and one rolling-resistance point
     for name, n, base in (("sphere-mono", 500, 6.0), ("rod-3", 250, 7.0)):
-        tasks += _sweep("liggghts", name, n, base, (0.1, 0.5, 1.0, 2.0), (0.0,), ("batch",), timeout=4 * 3600)
-        tasks += _sweep("liggghts", name, n, base, (1.0,), (0.1, 0.3, 1.0), ("batch",), timeout=4 * 3600)
-        tasks += _sweep("liggghts", name, n, base, (0.5, 1.0), (0.0, 0.3), ("rain",), timeout=4 * 3600)
+        tasks += _sweep("liggghts", name, n, base, (0.1, 0.5, 1.0, 2.0, 10.0), (0.0,), ("top",), timeout=4 * 3600)
+        tasks += _sweep("liggghts", name, n, base, (1.0,), (0.1, 0.3, 1.0), ("top",), timeout=4 * 3600)
+        tasks += _sweep("liggghts", name, n, base, (0.5, 1.0), (0.0, 0.3), ("batch", "rain"), timeout=4 * 3600)
+        tasks += _sweep("yade", name, n, base, (0.1, 0.5, 2.0, 10.0), (0.0,), ("top",), timeout=4 * 3600)
+        tasks += _sweep("yade", name, n, base, (1.0,), (0.3,), ("top",), timeout=4 * 3600)
     for name, n, base in (("sphere-mono", 500, 6.0), ("rod-3", 250, 7.0)):
         tasks.append(_sdbd_matched(name, n, base))
     tasks += _extremes(full=True)

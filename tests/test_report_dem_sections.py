@@ -1,0 +1,98 @@
+"""The DEM parts of the report from given results: seed repeats combined in the scene table,
+the fall-height table, P4 worded from the friction sweep, and the suites that feed them."""
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from validation.report import render
+from validation.report.suites import DEM_SEEDS, FALL_GAPS, get_suite
+
+
+def _res(engine, scene, group, count=500, params=None, settings=None, phi=0.6, phi_err=0.002, z=5.5, z_err=0.05,
+         status="ok"):
+    p = dict(params or {}, count=count)
+    p.setdefault("seed", 11)
+    return {"id": f"{engine}/{scene}/{group}/{sorted(p.items())}", "status": status, "wall_time": 10.0,
+            "task": {"engine": engine, "scene_name": scene, "group": group, "scene": {"count": count},
+                     "params": p, "settings": dict(settings or {})},
+            "metrics": {"phi_bulk": {"value": phi, "err": phi_err}, "z_sphere": {"value": z, "err": z_err}},
+            "run": {}, "info": {}, "arrays": {}, "checks": {}, "notes": []}
+
+
+def _summary(results):
+    return {"suite": "test", "generated": "now", "command": "python -m validation report", "machine": {},
+            "timing": {"n_tasks": len(results), "n_run": len(results), "n_cached": 0, "scheduler": "none"},
+            "status_counts": {"ok": len(results)}, "versions": {}, "seeds": {}}
+
+
+def test_seed_mean_error_is_the_larger_of_scatter_and_within_bed_error():
+    rs = [_res("liggghts", "rod-3", "scene", params={"seed": s}, phi=v, phi_err=0.001)
+          for s, v in zip((11, 12, 13), (0.40, 0.41, 0.42))]
+    c = render.combine_seeds(rs)
+    assert c["seeds"] == [11, 12, 13]
+    assert c["metrics"]["phi_bulk"]["value"] == pytest.approx(0.41)
+    # scatter 0.01 -> 0.01/sqrt(3) = 0.00577 beats sqrt(3 * 0.001^2)/3 = 0.000577
+    assert c["metrics"]["phi_bulk"]["err"] == pytest.approx(0.01 / math.sqrt(3))
+    assert c["seed_scatter"]["phi_bulk"] == pytest.approx(0.01)
+    same = [_res("liggghts", "rod-3", "scene", params={"seed": s}, phi=0.41, phi_err=0.003) for s in (11, 12, 13)]
+    assert render.combine_seeds(same)["metrics"]["phi_bulk"]["err"] == pytest.approx(0.003 / math.sqrt(3))
+    # a failed seed is left out and said so
+    mixed = rs[:2] + [_res("liggghts", "rod-3", "scene", params={"seed": 13}, status="blowup")]
+    c = render.combine_seeds(mixed)
+    assert c["seeds"] == [11, 12] and "1 of 3 seeds" in c["notes"][-1]
+
+
+def test_report_tables_seeds_fall_heights_and_p4(tmp_path):
+    results = [_res("sdbd", "sphere-mono", "scene", params={"matched": True}, phi=0.58, z=6.0)]
+    for eng in ("liggghts", "yade"):
+        for s, v in zip((11, 12, 13), (0.60, 0.61, 0.62)):
+            results.append(_res(eng, "sphere-mono", "scene", params={"seed": s}, phi=v))
+        for gap, v in zip((0.5, 2.0, 10.0, 50.0), (0.60, 0.61, 0.62, 0.63)):
+            results.append(_res(eng, "sphere-mono", "fall", params={"entry_gap": gap, "protocol": "top"},
+                                settings={"insertion": "top", "entry_gap": gap}, phi=v))
+        results.append(_res(eng, "sphere-mono", "fall", params={"entry_gap": 1.0, "protocol": "batch"},
+                            settings={"insertion": "batch"}, phi=0.64))
+        for mu, z in ((0.1, 5.71), (0.5, 5.2), (2.0, 4.53)):
+            results.append(_res(eng, "sphere-mono", "sweep", z=z,
+                                params={"friction": mu, "rolling_friction": 0.0, "insertion": "top"}))
+    render.write_report(tmp_path, results, _summary(results))
+    text = (tmp_path / "report.md").read_text()
+    assert "| sphere-mono | LIGGGHTS (3 seeds) | 500 | 0.6100 ± 0.0058 |" in text
+    assert "YADE − LIGGGHTS (N = 500)" in text
+    assert "| LIGGGHTS | sphere-mono | top | 50 | 51 | 0.6300 ± 0.0020 |" in text
+    assert "| YADE | sphere-mono | batch | 1 | 11 | 0.6400 ± 0.0020 |" in text
+    assert (tmp_path / "fall.png").exists()
+    p4 = text[text.index("**P4"):].split("\n\n")[0]
+    assert "5.710 ± 0.050 at μ = 0.1" in p4 and "4.530 ± 0.050 at μ = 2" in p4
+    assert "it falls with μ" in p4 and "in 2 of 2 series" in p4
+    assert "Z → 4 (d + 1) for infinitely rough ones (μ → ∞)" in p4
+    assert "LIGGGHTS sphere-mono (top): from a gap of 0.5 to 50 body extents φ_bulk changes by +0.0300" in text
+
+
+def test_full_suite_has_seed_repeats_fall_series_and_yade_sweep():
+    tasks = get_suite("full")
+    scene_runs = {}
+    for t in tasks:
+        if t["engine"] != "sdbd" and t["group"] == "scene":
+            scene_runs.setdefault((t["engine"], t["scene_name"]), []).append(t["params"]["seed"])
+            assert t["scene"]["seed"] == t["params"]["seed"]
+    assert scene_runs and all(sorted(s) == list(DEM_SEEDS) for s in scene_runs.values())
+    assert len(DEM_SEEDS) >= 3
+    for eng in ("liggghts", "yade"):
+        for sc in ("sphere-mono", "rod-3"):
+            fall = [t for t in tasks if t["group"] == "fall" and t["engine"] == eng and t["scene_name"] == sc]
+            gaps = sorted(t["settings"]["entry_gap"] for t in fall if t["settings"]["insertion"] == "top")
+            assert gaps == sorted(FALL_GAPS)
+            assert any(t["settings"]["insertion"] == "batch" for t in fall)
+    yade_sweep = [t for t in tasks if t["group"] == "sweep" and t["engine"] == "yade"]
+    assert {t["scene_name"] for t in yade_sweep} == {"sphere-mono", "rod-3"}
+    assert len({t["params"]["friction"] for t in yade_sweep}) >= 3
+
+
+def test_quick_suite_dem_tasks_record_seed_and_protocol():
+    for t in get_suite("quick"):
+        if t["engine"] in ("liggghts", "yade"):
+            assert t["params"]["seed"] == t["scene"]["seed"]
+            assert t["params"]["protocol"] in ("top", "batch", "rain")
