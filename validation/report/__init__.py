@@ -5,10 +5,14 @@
     python -m validation report --suite quick --out reports/quick
     python -m validation report --suite full --out reports/full --scheduler tcp://host:8786
     python -m validation report --suite quick --out /tmp/q --compare reports/quick/summary.json
+    python -m validation report --suite full --out reports/full --store reports/full/store
 
 Writes ``<out>/report.md`` (Markdown, PNG plots beside it), ``<out>/summary.json`` (per task:
 metrics with standard errors, run time, status, checks; plus versions, machine, seeds,
 tolerances and the regenerating command) and the result cache ``<out>/cache/``.  With
+``--store DIR`` every finished task's result (metrics and small arrays, no beds) is also kept in
+``DIR`` as the task ends, keyed like the cache by task and software versions: commit it, and an
+interrupted suite resumes in a later sitting, on any machine with the same versions.  With
 ``--compare`` the new summary is compared with a reference summary
 (:mod:`validation.report.regress`) and the exit code is 1 when a metric moved beyond its
 tolerance; each such metric is named on standard error.
@@ -48,6 +52,10 @@ def _parser():
                    help="with --compare: ignore reference tasks missing from this run")
     p.add_argument("--cache", metavar="DIR", default=None,
                    help="result cache directory (default <out>/cache; suites may share one)")
+    p.add_argument("--store", metavar="DIR", default=None,
+                   help="metrics store: every finished task's result (metrics, no beds) is kept in DIR as it "
+                        "ends and reused by a later run with the same software versions, on any machine "
+                        "(commit it with the report, e.g. reports/full/store)")
     p.add_argument("--retry-failed", action="store_true", help="rerun cached failed runs too")
     p.add_argument("--select", action="append", default=[],
                    help="run only tasks whose id contains this text (repeatable)")
@@ -83,6 +91,8 @@ def _command(args):
         parts.append(f"--select {s}")
     if args.cache:
         parts.append(f"--cache {args.cache}")
+    if args.store:
+        parts.append(f"--store {args.store}")
     return " ".join(parts)
 
 
@@ -132,7 +142,8 @@ def _render_only(args, tasks, out):
     results = []
     for t in tasks:
         k = task_key(t, summary["versions"])
-        r = load_cached(cache, k) or _placeholder(t, k, "missing", "no cached result for the versions of the summary")
+        r = load_cached(cache, k) or (load_cached(args.store, k) if args.store else None) \
+            or _placeholder(t, k, "missing", "no cached result for the versions of the summary")
         r["cached"] = summary["tasks"].get(t["id"], {}).get("cached", r.get("cached"))
         results.append(r)
     write_report(out, results, summary)
@@ -161,7 +172,7 @@ def main(argv=None):
     versions = software_versions()
     print(f"suite {args.suite}: {len(tasks)} tasks -> {out} (scheduler {args.scheduler})", file=sys.stderr)
     results, stats = run_suite(tasks, out, versions, scheduler=args.scheduler, n_workers=args.workers,
-                               retry_failed=args.retry_failed, cache_dir=args.cache)
+                               retry_failed=args.retry_failed, cache_dir=args.cache, store_dir=args.store)
     stats["total_seconds"] = time.time() - t0
     summary = build_summary(results, args.suite, _command(args), versions, stats)
     summary["cache_dir"] = str(args.cache or (out / "cache"))

@@ -5,6 +5,12 @@
   :data:`~validation.report.tasks.STATUS_REUSABLE`) is reused on a rerun; ``timeout`` and
   ``error`` results are retried (``retry_failed`` also retries failed runs).  Each worker writes
   its result into the cache as soon as the task ends, so an interrupted suite loses nothing.
+* Store (``store_dir``, optional): a copy of every finished result (status in
+  :data:`~validation.report.tasks.STATUS_REUSABLE`), without its traceback, written as
+  ``<store>/<sha256>.json`` the moment the task ends and read when the cache has no result for
+  the key.  The results hold metrics and small arrays (g(r), φ(z)), never beds, so the store can
+  be committed next to a report: a later sitting, on another machine with the same software
+  versions (the key), resumes a long suite instead of starting again.
 * Scheduler: ``None``/``"local"`` starts a ``LocalCluster(n_workers, threads_per_worker=1,
   processes=True)``; an address (``tcp://host:8786``) connects to a running cluster (the cache
   directory must then be on a file system the workers share); ``"none"`` runs in this process.
@@ -23,7 +29,10 @@ from pathlib import Path
 
 from .tasks import STATUS_REUSABLE, run_task, task_key
 
-__all__ = ["run_suite", "load_cached"]
+__all__ = ["run_suite", "load_cached", "store_result"]
+
+#: result fields a store copy leaves out (long, machine-specific)
+_NOT_STORED = ("traceback",)
 
 
 def load_cached(cache_dir: Path, key: str, retry_failed: bool = False):
@@ -36,6 +45,21 @@ def load_cached(cache_dir: Path, key: str, retry_failed: bool = False):
         return None
     ok = ("ok", "refused") if retry_failed else STATUS_REUSABLE
     return res if res.get("status") in ok else None
+
+
+def store_result(store_dir, key: str, res: dict) -> bool:
+    """Write ``res`` into the store (atomically) if its status is reusable; returns whether it did."""
+    if res.get("status") not in STATUS_REUSABLE:
+        return False
+    store = Path(store_dir)
+    store.mkdir(parents=True, exist_ok=True)
+    keep = {k: v for k, v in res.items() if k not in _NOT_STORED and k != "cached"}
+    if "workdir" in keep.get("info", {}):
+        keep["info"] = {k: v for k, v in keep["info"].items() if k != "workdir"}
+    tmp = store / f"{key}.json.tmp"
+    tmp.write_text(json.dumps(keep, sort_keys=True, separators=(",", ":")) + "\n")
+    tmp.replace(store / f"{key}.json")
+    return True
 
 
 def _placeholder(spec, key, status, error):
@@ -57,27 +81,40 @@ class _Progress:
 
 
 def run_suite(tasks, out_dir, versions, scheduler=None, n_workers=2, retry_failed=False,
-              workdir_root=None, progress=True, order_longest_first=True, cache_dir=None, grace=120.0):
+              workdir_root=None, progress=True, order_longest_first=True, cache_dir=None, grace=120.0,
+              store_dir=None):
     """Run ``tasks`` and return their results (same order as ``tasks``) and run statistics.
 
-    ``cache_dir`` defaults to ``<out_dir>/cache``; suites may share one (``--cache``)."""
+    ``cache_dir`` defaults to ``<out_dir>/cache``; suites may share one (``--cache``).
+    ``store_dir``: the metrics store (see the module docstring), read after the cache and
+    written as each task ends."""
     out_dir = Path(out_dir)
     cache = Path(cache_dir) if cache_dir else out_dir / "cache"
     cache.mkdir(parents=True, exist_ok=True)
     workdir_root = str(workdir_root or (cache / "work"))
     keys = [task_key(t, versions) for t in tasks]
     results = [None] * len(tasks)
-    prog = _Progress(len(tasks)) if progress else (lambda res, cached=False: None)
+    show = _Progress(len(tasks)) if progress else (lambda res, cached=False: None)
+    n_stored = 0
+
+    def prog(res, cached=False):
+        if store_dir and not cached:
+            store_result(store_dir, res.get("key") or task_key(res["task"], versions), res)
+        show(res, cached)
+
     todo = []
     for i, (t, k) in enumerate(zip(tasks, keys)):
         r = load_cached(cache, k, retry_failed)
+        if r is None and store_dir:
+            r = load_cached(store_dir, k, retry_failed)
+            n_stored += r is not None
         if r is not None:
             r["cached"] = True
             results[i] = r
             prog(r, cached=True)
         else:
             todo.append(i)
-    stats = {"n_tasks": len(tasks), "n_cached": len(tasks) - len(todo), "n_run": len(todo),
+    stats = {"n_tasks": len(tasks), "n_cached": len(tasks) - len(todo), "n_run": len(todo), "n_from_store": n_stored,
              "scheduler": "none" if scheduler == "none" else (scheduler or f"LocalCluster({n_workers})")}
     t0 = time.time()
     if todo and scheduler == "none":

@@ -1,0 +1,32 @@
+"""The metrics store: results survive the loss of the cache (a new machine) and are reused."""
+from __future__ import annotations
+
+import json
+import shutil
+
+from validation.report import main
+
+
+def _summary(out):
+    return json.loads((out / "summary.json").read_text())
+
+
+def test_a_suite_resumes_from_the_store_without_its_cache(tmp_path):
+    out, store = tmp_path / "out", tmp_path / "store"
+    assert main(["--suite", "tiny", "--out", str(out), "--scheduler", "none", "--no-report",
+                 "--store", str(store)]) == 0
+    first = _summary(out)
+    files = sorted(store.glob("*.json"))
+    assert [f.stem for f in files] == sorted(t["key"] for t in first["tasks"].values())
+    for f in files:
+        res = json.loads(f.read_text())
+        assert "traceback" not in res and "workdir" not in res.get("info", {})
+        assert res["status"] == "ok" and res["metrics"]["phi_bulk"]["value"] is not None
+    assert "--store" in first["command"]
+    shutil.rmtree(out / "cache")            # another machine: only the committed store is there
+    assert main(["--suite", "tiny", "--out", str(out), "--scheduler", "none", "--no-report",
+                 "--store", str(store)]) == 0
+    second = _summary(out)
+    assert second["timing"]["n_run"] == 0 and second["timing"]["n_from_store"] == len(files)
+    for tid, t in first["tasks"].items():
+        assert second["tasks"][tid]["metrics"] == t["metrics"]
