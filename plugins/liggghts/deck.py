@@ -15,7 +15,7 @@ What the deck contains, and what it leaves out:
 * rolling friction (``epsd``) only when the material has some;
 * insertion: rounds (``top``, ``batch``): before each round the bed top is read from a
   ``reduce max`` of the sphere tops of the slow body spheres, a region is defined from it and
-  ``insert/pack`` (one fix per species, cumulative ``particles_in_region``) fills it; each round
+  ``insert/rate/region`` (one fix per species, all its bodies at the next step) fills it; each round
   prints ``SDBD_ROUND k z_top n_atoms z_min_centre vz_cm`` for the entering atoms.  Or
   ``insert/rate/region`` (rain, one body per insertion event);
 * a settle loop of short ``run`` commands checking the kinetic energy (translational plus
@@ -98,17 +98,18 @@ def _rounds(add, scene, plan, species, body_species, seed: int, v0: float, dt: f
             add("variable round_top equal ${ztop}")
         add(f"region round_{k} {shape_xy} ${{round_lo}} ${{round_hi}} units box")
         per = np.bincount(body_species[idx], minlength=len(species))
-        cumulative = 0
         fixes = []
         for sp in species:
             if per[sp.index] == 0:
                 continue
             tid = sp.index + 1
-            cumulative += int(per[sp.index])
             grp = "mobile_spheres" if sp.is_sphere else "all"
             s3 = next_prime(30011 + seed % 100000 + 107 * tid + 7919 * k)
-            add(f"fix insert_{tid} {grp} insert/pack {_insert_keywords(s3, tid, v0)} insert_every once "
-                f"region round_{k} particles_in_region {cumulative} ntry_mc 10000")
+            # insert/rate/region counts the bodies it inserted itself (insert/pack would count a
+            # body of an earlier round still in the region): all of them at the next step
+            n = int(per[sp.index])
+            add(f"fix insert_{tid} {grp} insert/rate/region {_insert_keywords(s3, tid, v0)} nparticles {n} "
+                f"particlerate {_g(n / dt)} insert_every 1 region round_{k} ntry_mc 10000")
             fixes.append(f"insert_{tid}")
         add("run 1")
         add(f'print "SDBD_ROUND {k} ${{round_top}} ${{n_entering}} ${{zmin_entering}} ${{vz_entering}}"')
