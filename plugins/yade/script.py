@@ -3,8 +3,13 @@
 The script runs under Debian's ``/usr/bin/python3`` inside YADE (``yade -n -j1 -x script.py
 params.json``), so it uses nothing from this package: every number it needs is in
 ``params.json`` (SI units), written next to it.  Only the parts a scene needs are generated: no
-wall code for a scene without walls, no clump code for spheres, no rain code for rounds (``top``, ``batch``), no
+wall code for a scene without walls, no clump code for spheres, no rain code for rounds, no
 rolling-resistance law without rolling friction.
+
+Insertion ``top``/``batch``: a ``PyRunner`` enters one round every ``round_every`` steps at the
+poses drawn by :func:`plugins.dem.round_placement`, shifted to ``entry_gap`` above the bed top it
+measures first (the highest sphere top among slow body spheres), and records each round in
+``result.json`` (``rounds``).
 
 Model: Hertz–Mindlin contacts (``Ip2_FrictMat_FrictMat_MindlinPhys`` with normal and shear
 restitution equal to the scene's restitution, ``Law2_ScGeom_MindlinPhys_Mindlin``), no numerical

@@ -233,8 +233,11 @@ def _sweep_figure(out, sweeps, refs):
         ax.set_ylabel("φ_bulk")
         ax.set_title(f"{ENGINE_LABEL[eng]}, {scene}: DEM toward the SDBD limit")
         ax.legend(fontsize=7)
+    return _save_figure(plt, fig, out, "sweep.png")
+
+
+def _save_figure(plt, fig, out, fn):
     fig.tight_layout()
-    fn = "sweep.png"
     fig.savefig(out / fn, dpi=90)
     plt.close(fig)
     return fn
@@ -471,10 +474,8 @@ def write_report(out, results, summary, comparison=None):
                                                r["task"]["params"]["rolling_friction"])):
                 p = r["task"]["params"]
                 ref = matched.get((sc, r["task"]["scene"]["count"]))
-                d = _diff(ref, r, "phi_bulk") if (ref is not None and _ok(r)) else None
                 add(f"| {ENGINE_LABEL[eng]} | {sc} | {p['friction']:g} | {p['rolling_friction']:g} | {p['insertion']} | "
-                    f"{_fmt(_v(r, 'phi_bulk'), _e(r, 'phi_bulk'))} | {_fmt_diff(d)} | "
-                    f"{_fmt(_v(r, 'z_sphere'), _e(r, 'z_sphere'), 3)} | {_t(r.get('wall_time'))} | {r['status']} |")
+                    f"{_phi_z_cells(r, ref)} |")
         add("")
         for (eng, sc), rs in sorted(sweeps.items()):
             ok = [r for r in rs if _ok(r)]
@@ -613,6 +614,13 @@ def write_report(out, results, summary, comparison=None):
     (out / "report.md").write_text("\n".join(L) + "\n")
 
 
+def _phi_z_cells(r, ref):
+    """Table cells: φ_bulk | φ − φ_ref | Z/sphere | run time | status."""
+    d = _diff(ref, r, "phi_bulk") if (ref is not None and _ok(r)) else None
+    return (f"{_fmt(_v(r, 'phi_bulk'), _e(r, 'phi_bulk'))} | {_fmt_diff(d)} | "
+            f"{_fmt(_v(r, 'z_sphere'), _e(r, 'z_sphere'), 3)} | {_t(r.get('wall_time'))} | {r['status']}")
+
+
 def _fall_figure(out, falls):
     plt = _plt()
     keys = sorted(falls)
@@ -636,11 +644,7 @@ def _fall_figure(out, falls):
     ax.set_ylabel("φ_bulk")
     ax.set_title("φ_bulk against fall height")
     ax.legend(fontsize=7)
-    fig.tight_layout()
-    fn = "fall.png"
-    fig.savefig(out / fn, dpi=90)
-    plt.close(fig)
-    return fn
+    return _save_figure(plt, fig, out, "fall.png")
 
 
 def _largest_fall(r):
@@ -669,10 +673,8 @@ def _fall_section(add, out, falls, matched):
         ref = matched.get((sc, rs[0]["task"]["scene"]["count"]))
         for r in sorted(rs, key=_largest_fall):
             p = r["task"]["params"]
-            d = _diff(ref, r, "phi_bulk") if (ref is not None and _ok(r)) else None
             add(f"| {ENGINE_LABEL[eng]} | {sc} | {p.get('protocol')} | {p.get('entry_gap', 1.0):g} | "
-                f"{_largest_fall(r):g} | {_fmt(_v(r, 'phi_bulk'), _e(r, 'phi_bulk'))} | {_fmt_diff(d)} | "
-                f"{_fmt(_v(r, 'z_sphere'), _e(r, 'z_sphere'), 3)} | {_t(r.get('wall_time'))} | {r['status']} |")
+                f"{_largest_fall(r):g} | {_phi_z_cells(r, ref)} |")
     add("")
     for (eng, sc), rs in sorted(falls.items()):
         ok = sorted([r for r in rs if _ok(r) and _v(r, "phi_bulk") is not None
