@@ -129,8 +129,8 @@ class DEMSettings:
         ``"rain"``: bodies enter one at a time at ``rain_rate`` bodies per second at random
         positions in a thin layer above a bed top estimated with phi = 0.40.
     insert_fraction : float
-        Size of a round's region (``"top"``, ``"batch"``): the bodies' bounding spheres fill
-        this fraction of it.  Default 0.2.
+        Bodies per round (``"top"``, ``"batch"``): their bounding spheres fill this fraction of
+        the layer of centres (base area x ``entry_layer``).  Default 0.2.
     entry_gap : float
         ``"top"``/``"batch"``: free height between the bed top and the lowest point of an
         entering body, in body extents (the largest bounding diameter of the scene's bodies).

@@ -349,8 +349,10 @@ def _round_plan(scene, settings: DEMSettings, rb: float, area: float, bounding_v
     layer_extents = settings.entry_layer if settings.entry_layer is not None else DEFAULT_LAYER[settings.insertion]
     gap = settings.entry_gap * extent
     layer = layer_extents * extent
-    # the region holds whole bodies: centres in the layer, plus one bounding radius below and above
-    size = int(settings.insert_fraction * area * (layer + 2.0 * rb) / bounding_volume)
+    # bounding spheres fill insert_fraction of the layer of centres: a thin layer is nearly a
+    # monolayer, and counting the whole region (layer + 2 r_b) there put 27 unit spheres on a
+    # 6 x 6 base, an areal coverage of 0.59, more than LIGGGHTS' insertion could place
+    size = int(settings.insert_fraction * area * layer / bounding_volume)
     size = max(1, min(size, scene.count))
     n_rounds = -(-scene.count // size)
     v0 = settings.insert_velocity

@@ -61,6 +61,9 @@ def rough_floor_scene():
 
 
 CASES = [(e, s, c) for e in ENGINES for s in SHAPES for c in CONTAINERS]
+#: spheres enter by the default protocol ("top"); rods in 10-extent batches ("batch"), which needs
+#: fewer rounds (rounds of "top" with rods: tests/test_dem_protocol.py)
+CASE_SETTINGS = {s: DEMSettings() if s == "sphere" else DEMSettings(insertion="batch") for s in SHAPES}
 EXTRA = {
     ("liggghts", "rough-floor"): (rough_floor_scene, DEMSettings()),
     ("yade", "rough-floor"): (rough_floor_scene, DEMSettings()),
@@ -98,7 +101,7 @@ class _Runs:
             self.futures = {}
             for e, s, c in CASES:
                 if _available(e):
-                    self.futures[(e, s, c)] = ex.submit(self._job, (e, s, c), scene_for(s, c), DEMSettings())
+                    self.futures[(e, s, c)] = ex.submit(self._job, (e, s, c), scene_for(s, c), CASE_SETTINGS[s])
             for key, (mk, st) in EXTRA.items():
                 if _available(key[0]):
                     self.futures[key] = ex.submit(self._job, key, mk(), st)

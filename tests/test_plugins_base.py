@@ -256,9 +256,9 @@ def test_liggghts_refuses_unbalanced_criterion():
         build_deck(_scene(), DEMSettings(end_criterion="unbalanced"))
 
 
-@pytest.mark.parametrize("mode", ["top", "batch"])
-def test_yade_round_placement_does_not_overlap_within_a_round(mode):
-    sc = _scene("rod:3", 80)
+@pytest.mark.parametrize("mode, shape", [("top", "sphere"), ("batch", "rod:3")])
+def test_yade_round_placement_does_not_overlap_within_a_round(mode, shape):
+    sc = _scene(shape, 80)
     _, d = build_script(sc, DEMSettings(insertion=mode))
     p = d["params"]
     off = np.array(p["body_offset"]) / sc.length_unit

@@ -216,12 +216,14 @@ def quick():
         for s in (2, 3):
             tasks.append(_sdbd(name, 10_000, group="size", seed=s, verify=False))
     # DEM: a few hundred bodies on a 6 d periodic base, both engines, with SDBD on the same base
-    dem = {"sphere-mono": (500, 6.0), "rod-3": (250, 7.0)}
-    for name, (n, base) in dem.items():
+    # (rod-3 by the batch protocol: "top" enters 2 rods per round on this base, 5 s of simulated
+    # time, beyond the time of this suite; full has both)
+    dem = {"sphere-mono": (500, 6.0, None), "rod-3": (250, 7.0, {"insertion": "batch"})}
+    for name, (n, base, settings) in dem.items():
         tasks.append(_sdbd_matched(name, n, base))
         for engine in ("liggghts", "yade"):
             tasks.append(_dem(engine, name, n, base, params={"E": 1e7}, timeout=900,
-                              checks={"overlap_max": 0.05}))
+                              checks={"overlap_max": 0.05}, settings=settings))
     tasks += _stiffness("liggghts", "sphere-mono", 500, 6.0, (6, 8), timeout=900)
     tasks += _refusals("liggghts", "sphere-mono", 500, 6.0)
     tasks += _refusals("yade", "sphere-mono", 500, 6.0)
