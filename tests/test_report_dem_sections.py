@@ -61,6 +61,7 @@ def test_report_tables_seeds_fall_heights_and_p4(tmp_path):
     text = (tmp_path / "report.md").read_text()
     assert "| sphere-mono | LIGGGHTS (3 seeds) | 500 | 0.6100 ± 0.0058 |" in text
     assert "YADE − LIGGGHTS (N = 500)" in text
+    assert "the DEM scene runs seeds 11, 12, 13 (" in text
     assert "| LIGGGHTS | sphere-mono | top | 50 | 51 | 0.6300 ± 0.0020 |" in text
     assert "| YADE | sphere-mono | batch | 1 | 11 | 0.6400 ± 0.0020 |" in text
     assert (tmp_path / "fall.png").exists()

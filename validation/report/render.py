@@ -597,8 +597,11 @@ def write_report(out, results, summary, comparison=None):
     add("")
     m = summary["machine"]
     add("Machine: " + ", ".join(f"{k} {v}" for k, v in m.items()) + ".\n")
-    add("Seeds: every SDBD scene uses scene seed 1 (seed repeats 2, 3, ...; extremes 1–3), every DEM scene seed "
-        "11 (the engine seed is derived from it); each task's seeds are in `summary.json` (`seeds`).\n")
+    dem_seeds = sorted({r["task"].get("params", {}).get("seed") for r in results
+                        if r["task"]["engine"] in ("liggghts", "yade") and r["task"].get("group") == "scene"} - {None})
+    add("Seeds: every SDBD scene uses scene seed 1 (seed repeats 2, 3, ...; extremes 1–3), the DEM scene runs "
+        f"seed{'s' if len(dem_seeds) > 1 else ''} {', '.join(str(x) for x in dem_seeds) or '11'} (the engine seed is "
+        "derived from it; `params.seed`); each task's seeds are in `summary.json` (`seeds`).\n")
     add(f"Regenerate: `{summary['command']}` (add `--compare reports/{summary['suite']}/summary.json` for the "
         "regression check; tolerances in `summary.json` → `tolerances`).\n")
     add("## 6. Runs that did not finish as expected\n")
