@@ -302,14 +302,8 @@ def insertion_plan(scene, settings: DEMSettings, species: list[Species]) -> Inse
     z_lo = base_top + rb + gap
     rounds = {}
     if settings.insertion in ROUND_MODES:
-        # a round's region holds whole bodies: its cross-section reaches one bounding radius
-        # beyond the centres' range (up to a wall's gap), across the whole period where periodic
-        if cyl is not None:
-            section = math.pi * cyl[2] ** 2
-        else:
-            section = float(np.prod([scene.base[a] if scene.periodic[a] else hi[a] - lo[a] + 2.0 * rb
-                                     for a in (0, 1)]))
-        rounds = _round_plan(scene, settings, rb, section, float(bvols.max()))
+        # sized by the area open to the centres (bounding spheres are placed there)
+        rounds = _round_plan(scene, settings, rb, area, float(bvols.max()))
         # the bed top is not known in advance: bound it with a loose packing (phi = 0.2)
         bed_hi = base_top + total_vol / (area * LOOSE_PHI)
         z_lo = bed_hi + rounds["entry_gap"] + rb

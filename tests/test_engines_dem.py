@@ -61,9 +61,10 @@ def rough_floor_scene():
 
 
 CASES = [(e, s, c) for e in ENGINES for s in SHAPES for c in CONTAINERS]
-#: spheres enter by the default protocol ("top"); rods in 10-extent batches ("batch"), which needs
-#: fewer rounds (rounds of "top" with rods: tests/test_dem_protocol.py)
-CASE_SETTINGS = {s: DEMSettings() if s == "sphere" else DEMSettings(insertion="batch") for s in SHAPES}
+#: spheres enter by the default protocol ("top"); rods in 30-extent batches, which need fewer
+#: rounds in the 6 x 6 box (rounds of "top" with rods: tests/test_dem_protocol.py)
+CASE_SETTINGS = {s: DEMSettings() if s == "sphere" else DEMSettings(insertion="batch", entry_layer=30.0)
+                 for s in SHAPES}
 EXTRA = {
     ("liggghts", "rough-floor"): (rough_floor_scene, DEMSettings()),
     ("yade", "rough-floor"): (rough_floor_scene, DEMSettings()),

@@ -116,6 +116,7 @@ def _rounds(add, scene, plan, species, body_species, seed: int, v0: float, dt: f
         for f in fixes:
             add(f"unfix {f}")
         add(f"run {steps} post no")   # set up again: the insertion fixes changed
+        add('print "SDBD_CHECK ${natoms} ${ketot} 0 ${moving}"')   # progress during the rounds
         counts.append(per.tolist())
     return {"round_steps": steps, "round_time_s": steps * dt, "species_per_round": counts,
             "round_log": "SDBD_ROUND k z_top n_atoms z_min_centre vz_cm (SI)"}
