@@ -292,7 +292,8 @@ def cmd_deposit(args: argparse.Namespace) -> int:
             import plugins
         except ImportError as exc:  # pragma: no cover - plugins ship with sdbd
             raise CLIError(f"--engine {args.engine} needs the plugins package: {exc}") from None
-        settings = plugins.DEMSettings(dt_fraction=args.dt_fraction, insertion=args.insertion)
+        settings = plugins.DEMSettings(dt_fraction=args.dt_fraction, insertion=args.insertion,
+                                       entry_gap=args.entry_gap)
 
         def report(p):
             if not args.quiet:
@@ -374,7 +375,11 @@ def build_parser() -> argparse.ArgumentParser:
                         "exceeded")
     d.add_argument("--dt-fraction", type=_finite_float, default=0.1,
                    help="DEM engines: time step as a fraction of the Rayleigh time")
-    d.add_argument("--insertion", choices=("batch", "rain"), default="batch", help="DEM engines: insertion mode")
+    d.add_argument("--insertion", choices=("top", "batch", "rain"), default="top",
+                   help="DEM engines: insertion mode (top: rounds entering --entry-gap body extents above "
+                        "the measured bed top; batch: 10-extent clouds above it; rain: a constant rate)")
+    d.add_argument("--entry-gap", type=float, default=1.0,
+                   help="DEM engines, insertion top: gap between the bed top and the entering round, in body extents")
     d.add_argument("--quiet", action="store_true", help="no progress bar")
     d.add_argument("--json", action="store_true", help="print the summary as JSON")
     d.set_defaults(func=cmd_deposit)
