@@ -69,8 +69,6 @@ def test_periodic_sub_region_wraps_images(shift):
         assert PackingFraction(region=reg).compute(b).phi == pytest.approx(PHI_CP, abs=1e-10), x0
 
 
-@pytest.mark.xfail(strict=True, reason="a lateral region crossing x = Lx is neither refused nor "
-                   "wrapped: it measures 0.4628 instead of 0.7405")
 def test_region_across_the_periodic_boundary_is_refused():
     # Region's contract: on a periodic axis 0 <= x0 < x1 <= Lx (wrapped coordinates)
     b = fcc_bed((4, 4, 8))

@@ -68,7 +68,10 @@ class Analysis:
     def _setup(self, bed):
         bed = Bed.from_any(bed)
         d = self.diameter_param or bed.mean_diameter
-        region = self.region_param or Region.bulk(bed, margin=self.margin, diameter=d)
+        if self.region_param is not None:
+            region = self.region_param.check_bounds(bed)
+        else:
+            region = Region.bulk(bed, margin=self.margin, diameter=d)
         return bed, d, region
 
     def _get(self, name):

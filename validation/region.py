@@ -152,6 +152,16 @@ class Region:
         """Volume (length³)."""
         return self.area(bed) * (self.z[1] - self.z[0])
 
+    def check_bounds(self, bed):
+        """Raise ``ValueError`` when lateral bounds leave ``[0, L]`` on a periodic axis of
+        ``bed`` (points are wrapped into it, so such a region would silently lose a part)."""
+        for ax, name in enumerate("xy"):
+            v = (self.x, self.y)[ax]
+            if v is not None and bed.periodic[ax] and not (0.0 <= v[0] and v[1] <= bed.box[ax]):
+                raise ValueError(f"region {name} bounds {list(v)} leave [0, {bed.box[ax]:g}] on the periodic "
+                                 f"{name} axis: give wrapped bounds 0 <= {name}0 < {name}1 <= L{name}")
+        return self
+
     def contains(self, points, bed=None):
         """(K,) bool: points (K, 3) inside (wrapped on the periodic axes of ``bed``)."""
         p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
