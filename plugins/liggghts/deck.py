@@ -60,6 +60,53 @@ def _pairs(n: int, value: float) -> str:
     return " ".join([_g(value)] * (n * n))
 
 
+def preamble_lines(periodic) -> list[str]:
+    """SI units, sphere atoms, one serial process; x/y boundaries periodic where ``periodic`` says."""
+    return ["atom_style sphere", "atom_modify map array", "units si",
+            "boundary {} {} f".format(*("p" if p else "f" for p in periodic)), "newton off",
+            "communicate single vel yes", "processors 1 1 1"]
+
+
+def stiffness_flag_lines(mat) -> list[str]:
+    """LIGGGHTS refuses Young's moduli outside [SOFT_LIMIT, HARD_LIMIT] unless told they are meant."""
+    if mat.youngs_modulus < SOFT_LIMIT:
+        return [f"soft_particles yes   # E = {mat.youngs_modulus:g} Pa is below LIGGGHTS' {SOFT_LIMIT:g} Pa limit"]
+    if mat.youngs_modulus > HARD_LIMIT:
+        return [f"hard_particles yes   # E = {mat.youngs_modulus:g} Pa is above LIGGGHTS' {HARD_LIMIT:g} Pa limit"]
+    return []
+
+
+def contact_model(mat, settings: DEMSettings) -> str:
+    """The granular model of every contact (pairs and walls): Hertz normal force with its
+    viscous damping, tangential history, and ``epsd`` rolling resistance when the material has
+    some; see ``docs/contact-physics.md``."""
+    return "model hertz tangential history" + (" rolling_friction epsd" if mat.rolling_friction > 0 else "")
+
+
+def contact_lines(mat, n_types: int, settings: DEMSettings) -> tuple[list[str], str]:
+    """Deck lines of the material (identical for every atom type) and the pair style; returns
+    them and the model string the walls must use too."""
+    lines = ["# material (scene.material, identical for every atom type)",
+             f"fix m_E all property/global youngsModulus peratomtype {' '.join([_g(mat.youngs_modulus)] * n_types)}",
+             f"fix m_nu all property/global poissonsRatio peratomtype {' '.join([_g(mat.poisson_ratio)] * n_types)}",
+             f"fix m_e all property/global coefficientRestitution peratomtypepair {n_types} "
+             f"{_pairs(n_types, mat.restitution)}",
+             f"fix m_mu all property/global coefficientFriction peratomtypepair {n_types} {_pairs(n_types, mat.friction)}"]
+    if mat.rolling_friction > 0:
+        lines += [f"fix m_rmu all property/global coefficientRollingFriction peratomtypepair {n_types} "
+                  f"{_pairs(n_types, mat.rolling_friction)}",
+                  f"fix m_rvd all property/global coefficientRollingViscousDamping peratomtypepair {n_types} "
+                  f"{_pairs(n_types, settings.rolling_viscous_damping)}"]
+    model = contact_model(mat, settings)
+    lines += [f"pair_style gran {model}", "pair_coeff * *"]
+    return lines, model
+
+
+def wall_line(k: int, model: str, axis: int, coord_si: float) -> str:
+    """A ``wall/gran`` primitive plane normal to ``axis`` at ``coord_si`` (m), contact model ``model``."""
+    return f"fix wall_{k} all wall/gran {model} primitive type 1 {'xyz'[int(axis)]}plane {_g(coord_si)}"
+
+
 def build_deck(scene, settings: DEMSettings | None = None) -> tuple[str, dict]:
     """The deck text and a JSON-serialisable description of everything derived for it."""
     settings = settings or DEMSettings()
@@ -93,13 +140,7 @@ def build_deck(scene, settings: DEMSettings | None = None) -> tuple[str, dict]:
     add(f"# sdbd -> LIGGGHTS deck (generated; do not edit). {scene!r}")
     add(f"# SI units: lengths are scene lengths x {L!r} m. Time step {dt:.6e} s = {settings.dt_fraction:g} "
         f"x Rayleigh time {ts['rayleigh_time']:.6e} s of the smallest sphere (r = {r_min:.4e} m).")
-    add("atom_style sphere")
-    add("atom_modify map array")
-    add("units si")
-    add("boundary {} {} f".format(*("p" if p else "f" for p in scene.periodic)))
-    add("newton off")
-    add("communicate single vel yes")
-    add("processors 1 1 1")
+    lines += preamble_lines(scene.periodic)
     # ------------------------------------------------------------------ box
     lo, hi = [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]
     for ax in (0, 1):
@@ -114,26 +155,10 @@ def build_deck(scene, settings: DEMSettings | None = None) -> tuple[str, dict]:
     add(f"create_box {n_types} domain")
     add(f"neighbor {_g(r_min)} bin")
     add("neigh_modify delay 0")
-    if mat.youngs_modulus < SOFT_LIMIT:
-        add(f"soft_particles yes   # E = {mat.youngs_modulus:g} Pa is below LIGGGHTS' {SOFT_LIMIT:g} Pa limit")
-    if mat.youngs_modulus > HARD_LIMIT:
-        add(f"hard_particles yes   # E = {mat.youngs_modulus:g} Pa is above LIGGGHTS' {HARD_LIMIT:g} Pa limit")
+    lines += stiffness_flag_lines(mat)
     # ------------------------------------------------------------------ material
-    add("# material (scene.material, identical for every atom type)")
-    add(f"fix m_E all property/global youngsModulus peratomtype {' '.join([_g(mat.youngs_modulus)] * n_types)}")
-    add(f"fix m_nu all property/global poissonsRatio peratomtype {' '.join([_g(mat.poisson_ratio)] * n_types)}")
-    add(f"fix m_e all property/global coefficientRestitution peratomtypepair {n_types} {_pairs(n_types, mat.restitution)}")
-    add(f"fix m_mu all property/global coefficientFriction peratomtypepair {n_types} {_pairs(n_types, mat.friction)}")
-    rolling = ""
-    if mat.rolling_friction > 0:
-        add(f"fix m_rmu all property/global coefficientRollingFriction peratomtypepair {n_types} "
-            f"{_pairs(n_types, mat.rolling_friction)}")
-        add(f"fix m_rvd all property/global coefficientRollingViscousDamping peratomtypepair {n_types} "
-            f"{_pairs(n_types, settings.rolling_viscous_damping)}")
-        rolling = " rolling_friction epsd"
-    model = f"model hertz tangential history{rolling}"
-    add(f"pair_style gran {model}")
-    add("pair_coeff * *")
+    contact, model = contact_lines(mat, n_types, settings)
+    lines += contact
     add(f"timestep {_g(dt)}")
     add(f"fix gravity all gravity {_g(GRAVITY)} vector 0.0 0.0 -1.0")
     # ------------------------------------------------------------------ walls
@@ -141,7 +166,7 @@ def build_deck(scene, settings: DEMSettings | None = None) -> tuple[str, dict]:
     if walls:
         add("# walls of the scene (primitive planes)")
     for k, (ax, coord, _sign) in enumerate(walls):
-        add(f"fix wall_{k} all wall/gran {model} primitive type 1 {'xyz'[int(ax)]}plane {_g(coord * L)}")
+        add(wall_line(k, model, ax, coord * L))
     # ------------------------------------------------------------------ insertion groups/regions
     if single:
         add("group mobile_spheres region domain   # empty: inserted single spheres join it")
