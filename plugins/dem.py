@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 
@@ -30,6 +31,9 @@ __all__ = [
     "GRAVITY",
     "rayleigh_time",
     "hertz_contact_time",
+    "damping_ratio",
+    "tension_free_restitution",
+    "engine_restitution",
     "Species",
     "species_plan",
     "mass_properties",
@@ -74,6 +78,68 @@ def hertz_contact_time(radius: float, density: float, youngs_modulus: float, poi
     m_eff, r_eff = m / 2.0, radius / 2.0
     e_eff = youngs_modulus / (2.0 * (1.0 - poisson_ratio**2))
     return 2.868 * (m_eff**2 / (r_eff * e_eff**2 * velocity)) ** 0.2
+
+
+def damping_ratio(restitution: float) -> float:
+    """``beta = -ln e / sqrt(ln^2 e + pi^2)``: the damping ratio both engines derive from the
+    restitution coefficient they are given (LIGGGHTS' Hertz model, YADE's ``betan``/``betas`` over
+    ``sqrt(5/6)``)."""
+    if not 0.0 < restitution < 1.0:
+        raise ValueError(f"restitution must lie in (0, 1), got {restitution!r}")
+    ln_e = math.log(restitution)
+    return -ln_e / math.sqrt(ln_e * ln_e + math.pi * math.pi)
+
+
+def tension_free_restitution(beta: float) -> float:
+    """Restitution of a Hertz contact with viscous damping ``2 sqrt(5/6) beta sqrt(m* k_n)``
+    (``k_n = dF/d delta``) whose total normal force is never attractive.
+
+    Dimensionless: ``x'' = -max(0, x^1.5 + c x^0.25 x')``, ``c = 2 sqrt(5/6) beta sqrt(1.5)``, from
+    ``x = 0, x' = 1`` to the return to ``x = 0``; the result depends on ``beta`` only (not on mass,
+    stiffness or speed).  Without the cut-off the same integral gives ``exp(-pi beta / sqrt(1 - beta^2))``
+    (the engines' nominal restitution, to 1e-9).
+    """
+    from scipy.integrate import solve_ivp
+
+    c = 2.0 * math.sqrt(5.0 / 6.0) * beta * math.sqrt(1.5)
+
+    def rhs(_t, y):
+        x = max(y[0], 0.0)
+        return [y[1], -max(0.0, x**1.5 + c * x**0.25 * y[1])]
+
+    def back(_t, y):
+        return y[0]
+    back.terminal, back.direction = True, -1
+    sol = solve_ivp(rhs, (0.0, 1e3), [0.0, 1.0], method="DOP853", events=back, rtol=1e-9, atol=1e-12)
+    return float(-sol.y_events[0][0][1])
+
+
+#: lowest restitution a tension-free damped Hertz contact reaches (beta -> 1)
+MIN_TENSION_FREE_RESTITUTION = 0.136
+
+
+@lru_cache(maxsize=64)
+def engine_restitution(restitution: float) -> float:
+    """The restitution coefficient handed to LIGGGHTS and YADE so that a sphere hitting a plane or
+    a sphere head on rebounds at ``restitution`` although the contact force is never attractive
+    (both engines cut the attractive end of the damped force off, which alone turns a nominal
+    0.3 into 0.397).  Solves ``tension_free_restitution(beta) = restitution`` for the damping
+    ratio and returns the nominal coefficient of that ratio, ``exp(-pi beta / sqrt(1 - beta^2))``.
+
+    Raises
+    ------
+    ValueError
+        ``restitution`` outside (MIN_TENSION_FREE_RESTITUTION, 1].
+    """
+    from scipy.optimize import brentq
+
+    if restitution == 1.0:
+        return 1.0                                       # no damping, nothing to cut off
+    if not MIN_TENSION_FREE_RESTITUTION < restitution < 1.0:
+        raise ValueError(f"restitution {restitution!r} cannot be reached by a tension-free damped Hertz contact "
+                         f"(range {MIN_TENSION_FREE_RESTITUTION} .. 1)")
+    beta = brentq(lambda b: tension_free_restitution(b) - restitution, 1e-9, 0.999999, xtol=1e-9)
+    return float(math.exp(-math.pi * beta / math.sqrt(1.0 - beta * beta)))
 
 
 # ------------------------------------------------------------------------------ species

@@ -29,7 +29,8 @@ from pathlib import Path
 import numpy as np
 
 from ..base import DEMSettings, EngineError
-from ..dem import GRAVITY, end_criterion, insertion_plan, mass_properties, settle_speed, species_plan, time_step
+from ..dem import (GRAVITY, end_criterion, engine_restitution, insertion_plan, mass_properties, settle_speed,
+                   species_plan, time_step)
 
 __all__ = ["build_deck", "write_deck", "DUMP_FILE", "DECK_FILE", "INFO_FILE", "next_prime"]
 
@@ -83,14 +84,21 @@ def contact_model(mat, settings: DEMSettings) -> str:
     return "model hertz tangential history" + (" rolling_friction epsd" if mat.rolling_friction > 0 else "")
 
 
+#: keywords after the model (and, for walls, after the primitive): no attractive normal force at the
+#: end of a damped contact (YADE's Mindlin law with betan/betas clamps the same way)
+CONTACT_KEYWORDS = "limitForce on"
+
+
 def contact_lines(mat, n_types: int, settings: DEMSettings) -> tuple[list[str], str]:
     """Deck lines of the material (identical for every atom type) and the pair style; returns
     them and the model string the walls must use too."""
     lines = ["# material (scene.material, identical for every atom type)",
              f"fix m_E all property/global youngsModulus peratomtype {' '.join([_g(mat.youngs_modulus)] * n_types)}",
              f"fix m_nu all property/global poissonsRatio peratomtype {' '.join([_g(mat.poisson_ratio)] * n_types)}",
+             f"# restitution {mat.restitution:g} of a tension-free contact: Hertz damping coefficient "
+             f"{engine_restitution(mat.restitution):.6g} with limitForce on (docs/contact-physics.md)",
              f"fix m_e all property/global coefficientRestitution peratomtypepair {n_types} "
-             f"{_pairs(n_types, mat.restitution)}",
+             f"{_pairs(n_types, engine_restitution(mat.restitution))}",
              f"fix m_mu all property/global coefficientFriction peratomtypepair {n_types} {_pairs(n_types, mat.friction)}"]
     if mat.rolling_friction > 0:
         lines += [f"fix m_rmu all property/global coefficientRollingFriction peratomtypepair {n_types} "
@@ -98,13 +106,14 @@ def contact_lines(mat, n_types: int, settings: DEMSettings) -> tuple[list[str], 
                   f"fix m_rvd all property/global coefficientRollingViscousDamping peratomtypepair {n_types} "
                   f"{_pairs(n_types, settings.rolling_viscous_damping)}"]
     model = contact_model(mat, settings)
-    lines += [f"pair_style gran {model}", "pair_coeff * *"]
+    lines += [f"pair_style gran {model} {CONTACT_KEYWORDS}", "pair_coeff * *"]
     return lines, model
 
 
 def wall_line(k: int, model: str, axis: int, coord_si: float) -> str:
     """A ``wall/gran`` primitive plane normal to ``axis`` at ``coord_si`` (m), contact model ``model``."""
-    return f"fix wall_{k} all wall/gran {model} primitive type 1 {'xyz'[int(axis)]}plane {_g(coord_si)}"
+    return (f"fix wall_{k} all wall/gran {model} primitive type 1 {'xyz'[int(axis)]}plane {_g(coord_si)} "
+            f"{CONTACT_KEYWORDS}")
 
 
 def build_deck(scene, settings: DEMSettings | None = None) -> tuple[str, dict]:
@@ -334,3 +343,70 @@ def write_deck(scene, workdir, settings: DEMSettings | None = None) -> Path:
     for stale in (DUMP_FILE, "run.json"):
         (wd / stale).unlink(missing_ok=True)
     return wd / DECK_FILE
+
+
+# ------------------------------------------------------------------------------ drop test
+DROP_DECK_FILE = "drop.in"
+DROP_DUMP_FILE = "drop.dump"
+
+
+def build_drop_deck(spec, setup: dict) -> str:
+    """Deck of a drop test (see :mod:`plugins.drop`): the scene run's preamble, material, contact
+    model and floor wall; one body of the template, already turned into the drop orientation
+    (``orientation template``), entering at ``-spec.speed`` along z; no gravity; every step dumped
+    (``id x y z vx vy vz``); the run stops once every sphere centre is above
+    ``setup["z_separated"]`` or after ``setup["n_steps_max"]`` steps."""
+    mat = spec.material
+    settings = spec.settings()
+    c, r = setup["centers"], setup["radii"]
+    rb = setup["bounding_radius"]
+    eps = rb                                           # LIGGGHTS needs a region volume it can sample
+    com = setup["com"]
+    half = 50.0 * rb                                   # room for sideways rebounds of turned bodies
+    lines = [f"# sdbd drop test -> LIGGGHTS (generated; do not edit). {spec.template.name}, {spec.orientation}, "
+             f"{spec.speed:g} m/s, no gravity"]
+    lines += preamble_lines((False, False))
+    lines += [f"region domain block {_g(-half)} {_g(half)} {_g(-half)} {_g(half)} {_g(-2 * rb)} "
+              f"{_g(setup['z_separated'] + 4 * rb)} units box", "create_box 1 domain",
+              f"neighbor {_g(float(r.min()))} bin", "neigh_modify delay 0"]
+    lines += stiffness_flag_lines(mat)
+    contact, model = contact_lines(mat, 1, settings)
+    lines += contact
+    lines += [f"timestep {_g(setup['dt'])}", wall_line(0, model, 2, 0.0)]
+    if len(r) == 1:
+        lines.append(f"fix tmpl_1 all particletemplate/sphere 10007 atom_type 1 density constant {_g(mat.density)} "
+                     f"radius constant {_g(r[0])}")
+    else:
+        sph = " ".join(f"{_g(x)} {_g(y)} {_g(z)} {_g(rr)}" for (x, y, z), rr in zip(c, r))
+        i = setup["inertia"]
+        i6 = [i[0, 0], i[0, 1], i[0, 2], i[1, 1], i[1, 2], i[2, 2]]
+        lines.append(f"fix tmpl_1 all particletemplate/multisphere 10007 atom_type 1 density constant "
+                     f"{_g(mat.density)} nspheres {len(r)} ntry {settings.liggghts_ntry} spheres {sph} type 1 "
+                     f"mass {_g(setup['mass'])} inertia_tensor {' '.join(_g(v) for v in i6)} use_density")
+    lines.append("fix dist_1 all particledistribution/discrete 20011 1 tmpl_1 1.0")
+    lines.append("fix integrate all multisphere" if len(r) > 1 else "fix integrate all nve/sphere")
+    # the bounding sphere must lie in the region (all_in): the centre of mass lands within eps above com
+    lines.append(f"region insert_region block {_g(-rb)} {_g(rb + eps)} {_g(-rb)} {_g(rb + eps)} "
+                 f"{_g(com[2] - rb)} {_g(com[2] + rb + eps)} units box")
+    lines.append(f"fix insert all insert/pack seed 30011 distributiontemplate dist_1 vel constant 0.0 0.0 "
+                 f"{_g(-spec.speed)} orientation template overlapcheck yes all_in yes insert_every once "
+                 f"region insert_region particles_in_region 1 ntry_mc 10000")
+    lines.append(f'dump trace all custom 1 {DROP_DUMP_FILE} id x y z vx vy vz')
+    lines.append('dump_modify trace format "%d %.17g %.17g %.17g %.17g %.17g %.17g"')
+    chunk = 50
+    lines += ["compute zlow all reduce min z", "variable zlow equal c_zlow",
+              "thermo_style custom step atoms c_zlow", f"thermo {chunk}", "thermo_modify lost error", "run 1",
+              f"variable k loop {int(math.ceil(setup['n_steps_max'] / chunk))}", "label drop_loop",
+              f"run {chunk} pre no post no",
+              f'if "${{zlow}} > {_g(setup["z_separated"])}" then "jump SELF separated"',
+              "next k", "jump SELF drop_loop", 'print "SDBD_DROP_NOT_SEPARATED"', "jump SELF finish",
+              "label separated", 'print "SDBD_DROP_SEPARATED"', "label finish", 'print "SDBD_DONE"']
+    return "\n".join(lines) + "\n"
+
+
+def write_drop_deck(spec, setup: dict, workdir) -> Path:
+    wd = Path(workdir)
+    wd.mkdir(parents=True, exist_ok=True)
+    (wd / DROP_DUMP_FILE).unlink(missing_ok=True)
+    (wd / DROP_DECK_FILE).write_text(build_drop_deck(spec, setup))
+    return wd / DROP_DECK_FILE

@@ -8,6 +8,8 @@ import subprocess
 from functools import lru_cache
 from pathlib import Path
 
+import numpy as np
+
 from ..base import BlowUp, Progress, RunFailed, RunResult
 from ..runner import run_program
 from .deck import DECK_FILE, INFO_FILE
@@ -127,3 +129,60 @@ def run_deck(workdir, timeout=None, progress=None) -> RunResult:
                         f"threshold {info['end_criterion']['threshold_ratio']:g})", returncode=out.returncode,
                         log_path=wd / LOG_FILE)
     return result
+
+
+def _rigid_velocity(x: np.ndarray, v: np.ndarray, ref: np.ndarray) -> np.ndarray:
+    """Centre-of-mass velocity (n, 3) of a rigid body from its spheres' positions ``x`` and
+    velocities ``v`` (n, m, 3): the least-squares ``V, w`` of ``v_i = V + w x (x_i - X)``, ``X``
+    the centre of mass fitted to ``ref`` (m, 3, template centres about the centre of mass)."""
+    if x.shape[1] == 1:
+        return v[:, 0, :]
+    from ..dem import _kabsch
+    _, com = _kabsch(ref, x)
+    d = x - com[:, None, :]
+    n, m = d.shape[:2]
+    a = np.zeros((n, m, 3, 6))
+    a[:, :, :, :3] = np.eye(3)
+    # -[d]x columns: w x d = -d x w
+    a[:, :, 0, 4], a[:, :, 0, 5] = d[:, :, 2], -d[:, :, 1]
+    a[:, :, 1, 3], a[:, :, 1, 5] = -d[:, :, 2], d[:, :, 0]
+    a[:, :, 2, 3], a[:, :, 2, 4] = d[:, :, 1], -d[:, :, 0]
+    sol = np.einsum("nij,nj->ni", np.linalg.pinv(a.reshape(n, 3 * m, 6)), v.reshape(n, 3 * m))
+    return sol[:, :3]
+
+
+def run_drop_deck(workdir, setup: dict, timeout=None) -> dict:
+    """Run a drop-test deck (:func:`plugins.liggghts.deck.build_drop_deck`) and write the trace
+    (``trace.npz``: ``t`` s, ``vcom`` m/s, ``z`` sphere centre heights m, ``steps``)."""
+    from ..drop import TRACE_FILE
+    from .deck import DROP_DECK_FILE, DROP_DUMP_FILE
+
+    wd = Path(workdir)
+    exe = executable()
+    if not exe:
+        raise RunFailed("the liggghts program is not installed (apt-get install liggghts)")
+    cmd = [exe, "-in", DROP_DECK_FILE, "-log", "none"]
+    out = run_program(cmd, wd, wd / LOG_FILE, timeout=timeout)
+    lines = (wd / LOG_FILE).read_text(errors="replace").splitlines()
+    err = _engine_error(lines)
+    if out.returncode != 0 or err or not any(ln.startswith("SDBD_DONE") for ln in lines):
+        raise RunFailed(f"LIGGGHTS drop test failed (exit code {out.returncode})", returncode=out.returncode,
+                        log_path=wd / LOG_FILE, engine_error=err or "\n".join(out.tail[-20:]))
+    m = len(setup["radii"])
+    steps, rows = [], []
+    with open(wd / DROP_DUMP_FILE) as f:
+        text = f.read().split("ITEM: TIMESTEP\n")[1:]
+    for frame in text:
+        parts = frame.split("\n")
+        if int(parts[2]) != m:
+            continue                                  # before the insertion
+        arr = np.array([[float(v) for v in ln.split()] for ln in parts[8:8 + m]])
+        steps.append(int(parts[0]))
+        rows.append(arr[np.argsort(arr[:, 0])])
+    if len(rows) < 2:
+        raise RunFailed(f"LIGGGHTS drop test: the dump in {wd} holds fewer than two frames with the body")
+    a = np.stack(rows)
+    vcom = _rigid_velocity(a[:, :, 1:4], a[:, :, 4:7], setup["centers"])
+    st = np.asarray(steps)
+    np.savez(wd / TRACE_FILE, t=st * setup["dt"], vcom=vcom, z=a[:, :, 3], steps=int(st[-1]))
+    return {"separated": any(ln.startswith("SDBD_DROP_SEPARATED") for ln in lines), "version": liggghts_version()}

@@ -8,6 +8,8 @@ import subprocess
 from functools import lru_cache
 from pathlib import Path
 
+import numpy as np
+
 from ..base import BlowUp, Progress, RunFailed, RunResult
 from ..runner import run_program
 from .script import PARAMS_FILE, RESULT_FILE, SCRIPT_FILE
@@ -97,3 +99,26 @@ def run_script(workdir, timeout=None, progress=None) -> RunResult:
         raise RunFailed(f"YADE run did not settle within max_time = {info['settings']['max_time']:g} s "
                         f"(last check: {last})", returncode=out.returncode, log_path=wd / LOG_FILE)
     return result
+
+
+def run_drop_script(workdir, timeout=None) -> dict:
+    """Run a drop-test script (:func:`plugins.yade.script.build_drop_script`) and write the trace
+    (``trace.npz``: ``t`` s, ``vcom`` m/s, ``z`` sphere centre heights m, ``steps``)."""
+    from ..drop import TRACE_FILE
+    from .script import DROP_SCRIPT_FILE, DROP_TRACE_TEXT
+
+    wd = Path(workdir)
+    exe = executable()
+    if not exe:
+        raise RunFailed("the yade program is not installed (apt-get install yade)")
+    cmd = [exe, "-n", "-j1", "-x", DROP_SCRIPT_FILE, PARAMS_FILE]
+    out = run_program(cmd, wd, wd / LOG_FILE, timeout=timeout)
+    lines = (wd / LOG_FILE).read_text(errors="replace").splitlines()
+    res_path = wd / RESULT_FILE
+    if out.returncode != 0 or not res_path.exists() or not (wd / DROP_TRACE_TEXT).exists():
+        raise RunFailed(f"YADE drop test failed (exit code {out.returncode})", returncode=out.returncode,
+                        log_path=wd / LOG_FILE, engine_error=_engine_error(lines) or "\n".join(out.tail[-20:]))
+    res = json.loads(res_path.read_text())
+    a = np.loadtxt(wd / DROP_TRACE_TEXT, ndmin=2)
+    np.savez(wd / TRACE_FILE, t=a[:, 1], vcom=a[:, 2:5], z=a[:, 5:], steps=int(a[-1, 0]))
+    return {"separated": bool(res.get("separated")), "version": yade_version()}

@@ -6,9 +6,12 @@ params.json``), so it uses nothing from this package: every number it needs is i
 wall code for a scene without walls, no clump code for spheres, no rain code for batch runs, no
 rolling-resistance law without rolling friction.
 
-Model: Hertz–Mindlin contacts (``Ip2_FrictMat_FrictMat_MindlinPhys`` with normal and shear
-restitution equal to the scene's restitution, ``Law2_ScGeom_MindlinPhys_Mindlin``), no numerical
-damping unless ``settings.yade_damping`` asks for it.  Clumps by ``appendClumped`` with
+Model: Hertz–Mindlin contacts (``Ip2_FrictMat_FrictMat_MindlinPhys``,
+``Law2_ScGeom_MindlinPhys_Mindlin``) following ``docs/contact-physics.md``: viscous damping
+``2 beta sqrt(m* k)`` in the normal and the shear direction (``betan = betas``, from the scene's
+restitution), a clump member's contact damped with the whole clump's mass (member
+``state.mass``), rolling-moment cap ``eta = mu_r / 2``; no numerical damping unless
+``settings.yade_damping`` asks for it.  Clumps by ``appendClumped`` with
 ``discretization`` (so YADE finds centre of mass and principal axes of the union, not of the
 overlapping members), after which mass and principal moments are overwritten with the template's
 exact values and YADE's own estimate is recorded.  Periodic scenes use a periodic cell with a very
@@ -30,8 +33,8 @@ from pathlib import Path
 import numpy as np
 
 from ..base import DEMSettings, EngineError
-from ..dem import (GRAVITY, end_criterion, insertion_plan, mass_properties, rain_sequence, random_placement,
-                   settle_speed, species_plan, time_step)
+from ..dem import (GRAVITY, end_criterion, engine_restitution, insertion_plan, mass_properties, rain_sequence,
+                   random_placement, settle_speed, species_plan, time_step)
 
 __all__ = ["build_script", "write_script", "SCRIPT_FILE", "PARAMS_FILE", "RESULT_FILE", "SPHERES_FILE"]
 
@@ -87,10 +90,36 @@ O.cell.setBox(*P["cell"])
 '''
 
 _WALLS = '''
-# walls as fixed boxes (a box larger than a periodic period needs allowBiggerThanPeriod)
+# walls as fixed boxes (a box larger than a periodic period needs allowBiggerThanPeriod), of a material whose
+# box-sphere Hertz contact (radius r/2 in YADE) has the stiffnesses of a sphere on a plane (radius r)
+wall_mat = O.materials.append(FrictMat(young=P["wall_E"], poisson=P["wall_nu"], density=P["rho"],
+                                       frictionAngle=math.atan(P["mu"]), label="walls"))
 for w in P["walls"]:
-    O.bodies.append(utils.box(center=w["center"], extents=w["extents"], fixed=True, material=mat))
+    O.bodies.append(utils.box(center=w["center"], extents=w["extents"], fixed=True, material=wall_mat))
 '''
+
+
+def plane_material(youngs_modulus: float, poisson_ratio: float) -> tuple[float, float]:
+    """Young's modulus (Pa) and Poisson ratio of YADE's wall boxes.
+
+    YADE's box-sphere contact enters ``Ip2_FrictMat_FrictMat_MindlinPhys`` with the Hertz radius
+    ``R = r/2`` (the box counted as a sphere of the same radius), where a sphere on a plane has
+    ``R = r`` (LIGGGHTS' walls).  YADE combines ``E* = Ea Eb / ((1 - va^2) Eb + (1 - vb^2) Ea)``,
+    ``G = (Ga + Gb) / 2`` and ``v = (va + vb) / 2`` into ``kn ~ E* sqrt(R)``, ``ks ~ G sqrt(R) / (2 - v)``;
+    the wall's ``(E_w, v_w)`` solving ``E* sqrt(r/2) = E / (2 (1 - v^2)) sqrt(r)`` and
+    ``G sqrt(r/2) / (2 - v) = G_plane sqrt(r)`` (both stiffnesses of the plane contact, same damping
+    and friction) is, with ``k = 1 / ((sqrt2 - 1)(1 - v))`` and ``c = sqrt2 / (2 - v)``::
+
+        v_w = (c (4 - v) - 1 - k) / (c - k),   E_w = E (1 - v_w^2) / ((sqrt2 - 1)(1 - v^2))
+
+    (``v = 0.3`` gives ``v_w = 0.524``, ``E_w = 1.93 E``: a numerical device, not a physical solid).
+    """
+    v = float(poisson_ratio)
+    s2 = math.sqrt(2.0)
+    k = 1.0 / ((s2 - 1.0) * (1.0 - v))
+    c = s2 / (2.0 - v)
+    v_w = (c * (4.0 - v) - 1.0 - k) / (c - k)
+    return youngs_modulus * (1.0 - v_w**2) / ((s2 - 1.0) * (1.0 - v * v)), v_w
 
 _FIXED = '''
 # fixed boundary spheres of the scene
@@ -173,6 +202,10 @@ def add_body(k):
     m["exact_mass"] = S["mass"]
     st.mass = S["mass"]
     st.inertia = Vector3(*diag)
+    # contact physics: a member's contact is damped with the whole body's mass (as in LIGGGHTS'
+    # multisphere); members are not integrated on their own, their mass enters only the damping
+    for mid in mids:
+        O.bodies[mid].state.mass = S["mass"]
     st.vel = Vector3(0, 0, -P["v0"])
     BODIES.append((cid, list(mids), sp))
 '''
@@ -184,7 +217,12 @@ bounds = [Bo1_Sphere_Aabb()]
 if P["walls"]:
     geom.append(Ig2_Box_Sphere_ScGeom6D() if ROLL else Ig2_Box_Sphere_ScGeom())
     bounds.append(Bo1_Box_Aabb())
-ip2 = Ip2_FrictMat_FrictMat_MindlinPhys(en=MatchMaker(algo="val", val=P["e"]), es=MatchMaker(algo="val", val=P["e"]))
+# viscous damping 2 beta sqrt(m* k) in both directions, beta = sqrt(5/6) (-ln e) / sqrt(ln^2 e + pi^2), k the
+# tangent normal / shear stiffness: LIGGGHTS' Hertz damping (YADE's en/es would damp shear with cs = cn); the
+# normal force is cut off at zero, and P["e"] is the coefficient that makes such a contact rebound at P["e_nominal"]
+LOG_E = math.log(P["e"])
+BETA = math.sqrt(5.0 / 6.0) * -LOG_E / math.sqrt(LOG_E ** 2 + math.pi ** 2)
+ip2 = Ip2_FrictMat_FrictMat_MindlinPhys(betan=MatchMaker(algo="val", val=BETA), betas=MatchMaker(algo="val", val=BETA))
 law = Law2_ScGeom_MindlinPhys_Mindlin()
 if ROLL:
     ip2.krot = ROLL["krot"]
@@ -287,6 +325,24 @@ def _walls_for_yade(scene, plan, L: float, thick: float, cell):
     return walls
 
 
+def _rolling_params(mat, r_min: float, mean_mass: float):
+    """YADE's moment-law parameters for a material with rolling friction (None without)."""
+    if not mat.rolling_friction > 0:
+        return None
+    # krot: EPSD rolling stiffness 2.25 k_n mu_r^2 R*^2 at the Hertz stiffness of a contact of two of
+    # the smallest spheres carrying the mean body weight (YADE's krot is one number per run).
+    r_eff = r_min / 2
+    e_eff = mat.youngs_modulus / (2 * (1 - mat.poisson_ratio**2))
+    force = mean_mass * GRAVITY
+    delta = (3 * force / (4 * e_eff * math.sqrt(r_eff))) ** (2.0 / 3.0)
+    kn = 2 * e_eff * math.sqrt(r_eff * delta)
+    # YADE caps the rolling moment at eta (r1 + r2) / 2 Fn, LIGGGHTS' epsd at mu_r R* Fn (R* = r1 r2 / (r1 + r2)):
+    # eta = mu_r / 2 gives LIGGGHTS' cap for two equal spheres
+    return {"krot": 2.25 * kn * mat.rolling_friction**2 * r_eff**2, "eta": 0.5 * mat.rolling_friction,
+            "note": "YADE Mindlin moment law; krot from the EPSD formula at the mean-weight contact, "
+                    "eta = mu_r / 2 (the epsd cap mu_r R* Fn for equal spheres)"}
+
+
 def build_script(scene, settings: DEMSettings | None = None) -> tuple[str, dict]:
     """Script text and the parameter dict (JSON-serialisable, SI units)."""
     settings = settings or DEMSettings()
@@ -322,18 +378,8 @@ def build_script(scene, settings: DEMSettings | None = None) -> tuple[str, dict]
                        "n": sp.n_spheres, "centers": sp.centers(L).tolist(), "radii": sp.radii(L).tolist(),
                        "mass": mass, "inertia": inertia.tolist(), "size": 2 * sp.bounding_radius * L,
                        "template": sp.template.name})
-    rolling = None
-    if mat.rolling_friction > 0:
-        # krot: EPSD rolling stiffness 2.25 k_n mu_r^2 R*^2 at the Hertz stiffness of a contact of two of
-        # the smallest spheres carrying the mean body weight (YADE's krot is one number per run).
-        r = ts["r_min"]
-        r_eff = r / 2
-        e_eff = mat.youngs_modulus / (2 * (1 - mat.poisson_ratio**2))
-        force = plan.mean_mass * GRAVITY
-        delta = (3 * force / (4 * e_eff * math.sqrt(r_eff))) ** (2.0 / 3.0)
-        kn = 2 * e_eff * math.sqrt(r_eff * delta)
-        rolling = {"krot": 2.25 * kn * mat.rolling_friction**2 * r_eff**2, "eta": mat.rolling_friction,
-                   "note": "YADE Mindlin moment law; krot from the EPSD formula at the mean-weight contact"}
+    rolling = _rolling_params(mat, ts["r_min"], plan.mean_mass)
+    wall_e, wall_nu = plane_material(mat.youngs_modulus, mat.poisson_ratio)
     bounds = []
     margin = 4 * rb
     for a in (0, 1):
@@ -342,7 +388,8 @@ def build_script(scene, settings: DEMSettings | None = None) -> tuple[str, dict]
     bounds.append([2, -1e30, (plan.domain_top + 50 * rb) * L])
     params = {
         "E": mat.youngs_modulus, "nu": mat.poisson_ratio, "rho": mat.density, "mu": mat.friction,
-        "e": mat.restitution, "g": GRAVITY, "dt": dt, "damping": settings.yade_damping,
+        "e": engine_restitution(mat.restitution), "e_nominal": mat.restitution, "wall_E": wall_e, "wall_nu": wall_nu,
+        "g": GRAVITY, "dt": dt, "damping": settings.yade_damping,
         "discretization": settings.yade_discretization, "rolling": rolling,
         "periodic": periodic, "cell": cell, "walls": walls,
         "fixed_centers": (scene.fixed_centers * L).tolist(), "fixed_radii": (scene.fixed_radii * L).tolist(),
@@ -378,7 +425,8 @@ def build_script(scene, settings: DEMSettings | None = None) -> tuple[str, dict]
         "insertion": plan.to_dict(),
         "end_criterion": end_criterion(settings, plan, dt, check_steps),
         "energy_blowup_J": params["energy_blowup"], "rolling": rolling, "walls": walls, "cell": cell,
-        "model": "Hertz-Mindlin (Ip2_FrictMat_FrictMat_MindlinPhys, en = es = restitution)",
+        "model": "Hertz-Mindlin (Ip2_FrictMat_FrictMat_MindlinPhys, betan = betas from the restitution, clump "
+                 "members damped with the clump mass; docs/contact-physics.md)",
         "settings": settings.to_dict(),
     }
     return script, {"params": params, "info": info}
@@ -396,3 +444,75 @@ def write_script(scene, workdir, settings: DEMSettings | None = None) -> Path:
     for stale in (RESULT_FILE, SPHERES_FILE, "run.json"):
         (wd / stale).unlink(missing_ok=True)
     return wd / SCRIPT_FILE
+
+
+# ------------------------------------------------------------------------------ drop test
+DROP_SCRIPT_FILE = "drop.py"
+DROP_TRACE_TEXT = "trace.txt"
+
+_DROP = '''
+# drop test: one body, no gravity; every step: time, centre-of-mass velocity, sphere heights
+add_body(0)
+CID, MIDS, _ = BODIES[0]
+TRACE = open("trace.txt", "w")
+
+
+def record():
+    b = O.bodies[CID]
+    v = b.state.vel
+    TRACE.write("%d %.17g %.17g %.17g %.17g " % (O.iter, O.time, v[0], v[1], v[2])
+                + " ".join("%.17g" % O.bodies[m].state.pos[2] for m in MIDS) + "\\n")
+    if min(O.bodies[m].state.pos[2] for m in MIDS) > P["z_separated"]:
+        RESULT["separated"] = True
+        O.pause()
+
+
+RESULT["separated"] = False
+O.engines = O.engines + [PyRunner(command="record()", iterPeriod=1)]
+record()
+O.run(P["n_steps_max"], True)
+TRACE.close()
+finish("settled" if RESULT["separated"] else "not_settled", "separated" if RESULT["separated"] else
+       "not separated within max_time")
+'''
+
+
+def build_drop_script(spec, setup: dict) -> tuple[str, dict]:
+    """Script and parameters of a drop test (see :mod:`plugins.drop`): the scene run's material,
+    body and contact-law parts, a floor box under z = 0, one body entering at ``-spec.speed`` with
+    the template already turned into the drop orientation, no gravity, a trace line every step."""
+    mat = spec.material
+    settings = spec.settings()
+    rb = setup["bounding_radius"]
+    thick = 2.0 * rb
+    floor = {"center": [0.0, 0.0, -thick / 2], "extents": [100.0 * rb, 100.0 * rb, thick / 2], "axis": 2,
+             "plane": 0.0, "sign": 1.0}
+    n = len(setup["radii"])
+    species = [{"index": 0, "component": 0, "scale": 1.0, "count": 1, "n": n,
+                "centers": np.asarray(setup["centers"]).tolist(), "radii": np.asarray(setup["radii"]).tolist(),
+                "mass": setup["mass"], "inertia": np.asarray(setup["inertia"]).tolist(), "size": 2 * rb,
+                "template": spec.template.name}]
+    wall_e, wall_nu = plane_material(mat.youngs_modulus, mat.poisson_ratio)
+    params = {"E": mat.youngs_modulus, "nu": mat.poisson_ratio, "rho": mat.density, "mu": mat.friction,
+              "e": engine_restitution(mat.restitution), "e_nominal": mat.restitution, "wall_E": wall_e,
+              "wall_nu": wall_nu, "g": 0.0, "dt": setup["dt"], "damping": 0.0,
+              "discretization": settings.yade_discretization, "rolling": _rolling_params(mat, setup["radii"].min(),
+                                                                                        setup["mass"]),
+              "periodic": False, "walls": [floor], "species": species, "body_species": [0],
+              "body_pos": np.asarray(setup["com"]).tolist(), "body_quat": [[1.0, 0.0, 0.0, 0.0]],
+              "v0": spec.speed, "z_separated": setup["z_separated"], "n_steps_max": setup["n_steps_max"]}
+    params["body_pos"] = [params["body_pos"]]
+    head = _HEAD.format(scene=f"drop test {spec.template.name} {spec.orientation} {spec.speed:g} m/s")
+    script = "".join([head, _WALLS, _BODY_SPHERE_ONLY if n == 1 else _BODY_CLUMPS, _ENGINES, _DROP])
+    return script, params
+
+
+def write_drop_script(spec, setup: dict, workdir) -> Path:
+    script, params = build_drop_script(spec, setup)
+    wd = Path(workdir)
+    wd.mkdir(parents=True, exist_ok=True)
+    for stale in (RESULT_FILE, DROP_TRACE_TEXT):
+        (wd / stale).unlink(missing_ok=True)
+    (wd / DROP_SCRIPT_FILE).write_text(script)
+    (wd / PARAMS_FILE).write_text(json.dumps(params))
+    return wd / DROP_SCRIPT_FILE
