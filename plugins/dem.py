@@ -40,6 +40,7 @@ __all__ = [
     "InsertionPlan",
     "insertion_plan",
     "time_step",
+    "overlap_sample_steps",
     "settle_speed",
     "end_criterion",
     "random_quaternions",
@@ -421,6 +422,12 @@ def time_step(scene, settings: DEMSettings, species: list[Species], plan: Insert
             f"(need >= {settings.min_steps_per_contact:g}); lower dt_fraction or the fall height")
     return {"dt": dt, "rayleigh_time": t_r, "dt_fraction": settings.dt_fraction, "r_min": r_si,
             "hertz_time": t_h, "impact_velocity": plan.impact_velocity, "steps_per_contact": steps}
+
+
+def overlap_sample_steps(ts: dict) -> int:
+    """Steps between two samples of the largest contact overlap: a fifth of the shortest Hertz
+    contact expected (so a sample falls within about 5 % of the peak of every impact)."""
+    return max(1, int(ts["steps_per_contact"] // 5))
 
 
 # ------------------------------------------------------------------------------ rotations

@@ -29,8 +29,8 @@ from pathlib import Path
 import numpy as np
 
 from ..base import DEMSettings, EngineError
-from ..dem import (GRAVITY, end_criterion, engine_restitution, insertion_plan, mass_properties, settle_speed,
-                   species_plan, time_step)
+from ..dem import (GRAVITY, end_criterion, engine_restitution, insertion_plan, mass_properties, overlap_sample_steps,
+                   settle_speed, species_plan, time_step)
 
 __all__ = ["build_deck", "write_deck", "DUMP_FILE", "DECK_FILE", "INFO_FILE", "next_prime"]
 
@@ -75,6 +75,17 @@ def stiffness_flag_lines(mat) -> list[str]:
     if mat.youngs_modulus > HARD_LIMIT:
         return [f"hard_particles yes   # E = {mat.youngs_modulus:g} Pa is above LIGGGHTS' {HARD_LIMIT:g} Pa limit"]
     return []
+
+
+def overlap_tracking_lines(every: int, r_min: float) -> list[str]:
+    """The largest sphere-sphere overlap of the run so far, relative to the smallest sphere radius
+    ``r_min`` (m): sampled every ``every`` steps, kept by ``ave/histo``'s running maximum
+    (``f_overlap_track[4]``), printed as ``SDBD_OVERLAP_PEAK`` at the end."""
+    return ["compute contact_overlaps all pair/gran/local delta",
+            "compute overlap_max all reduce max c_contact_overlaps[1]",
+            f"variable overlap_now equal c_overlap_max/{_g(r_min)}",
+            f"fix overlap_track all ave/histo {every} 1 {every} 0.0 1.0 10 v_overlap_now mode scalar ave running",
+            "variable overlap_peak equal f_overlap_track[4]"]
 
 
 def contact_model(mat, settings: DEMSettings) -> str:
@@ -259,6 +270,8 @@ def build_deck(scene, settings: DEMSettings | None = None) -> tuple[str, dict]:
         add("compute er_spheres mobile_spheres erotate/sphere")
         kin += ["c_ke_spheres", "c_er_spheres"]
     add(f"fix check_dt all check/timestep/gran {check_steps} 0.2 0.2")
+    overlap_every = overlap_sample_steps(ts)
+    lines += overlap_tracking_lines(overlap_every, r_min)
     add("variable natoms equal atoms")
     add(f"variable ketot equal {'+'.join(kin)}")
     v_set = settle_speed(settings, plan)
@@ -297,6 +310,7 @@ def build_deck(scene, settings: DEMSettings | None = None) -> tuple[str, dict]:
     add("label settled")
     add('print "SDBD_SETTLED kinetic energy ${ketot} J, moving fraction ${moving}"')
     add("label finish")
+    add('print "SDBD_OVERLAP_PEAK ${overlap_peak}"')
     if multi:
         cols = "id type id_multisphere x y z radius"
         fmt = "%d %d %d %.17g %.17g %.17g %.17g"
@@ -320,6 +334,7 @@ def build_deck(scene, settings: DEMSettings | None = None) -> tuple[str, dict]:
         "time_step": ts,
         "check_steps": check_steps,
         "max_checks": max_checks,
+        "overlap_sample_steps": overlap_every,
         "insertion": plan.to_dict(),
         "rain": rain,
         "end_criterion": end_criterion(settings, plan, dt, check_steps),

@@ -60,7 +60,8 @@ def run_deck(workdir, timeout=None, progress=None) -> RunResult:
     if not exe:
         raise RunFailed("the liggghts program is not installed (apt-get install liggghts)")
     history: list[list] = []
-    state = {"step": 0, "marker": None, "marker_line": "", "fractions": None, "natoms": 0, "inserted": None}
+    state = {"step": 0, "marker": None, "marker_line": "", "fractions": None, "natoms": 0, "inserted": None,
+             "overlap_peak": None}
     n_atoms_total = info["n_atoms_total"]
     n_fixed = info["n_fixed"]
     mean_spheres = (n_atoms_total - n_fixed) / max(1, n_bodies_total)
@@ -92,6 +93,11 @@ def run_deck(workdir, timeout=None, progress=None) -> RunResult:
                 return
         if line.startswith("SDBD_INSERTED"):
             state["inserted"] = line
+        if line.startswith("SDBD_OVERLAP_PEAK"):
+            try:        # no contact at all leaves reduce's -1e20
+                state["overlap_peak"] = max(0.0, float(line.split()[1]))
+            except (IndexError, ValueError):
+                pass
 
     cmd = [exe, "-in", DECK_FILE, "-log", "none"]
     out = run_program(cmd, wd, wd / LOG_FILE, timeout=timeout, on_line=on_line)
@@ -110,7 +116,9 @@ def run_deck(workdir, timeout=None, progress=None) -> RunResult:
         end_criterion=dict(info["end_criterion"]), ke_history=history, log_path=str(wd / LOG_FILE),
         stderr_tail="\n".join(out.tail[-30:]), message=state["marker_line"],
         details={"timestep_fractions_rayleigh_hertz": state["fractions"], "inserted": state["inserted"],
-                 "dump_written": done},
+                 "dump_written": done, "overlap_peak": state["overlap_peak"],
+                 "overlap_peak_definition": "largest sphere-sphere overlap during the run / smallest sphere radius, "
+                                            f"sampled every {info.get('overlap_sample_steps')} steps"},
         command=cmd, version=liggghts_version())
     result.save(wd)
     if status == "failed":

@@ -85,7 +85,11 @@ def run_script(workdir, timeout=None, progress=None) -> RunResult:
         details={"mass_properties": res.get("mass_properties") if res else None,
                  "pwave_dt": res.get("pwave_dt") if res else None,
                  "unbalanced_history": [[h[0], h[6]] for h in history],
-                 "script_wall_time": res.get("wall_time") if res else None},
+                 "script_wall_time": res.get("wall_time") if res else None,
+                 "overlap_peak": res.get("overlap_peak") if res else None,
+                 "overlap_peak_definition": "largest sphere-sphere overlap during the run / (2 r1 r2 / (r1 + r2)) "
+                                            "(utils.maxOverlapRatio), sampled every "
+                                            f"{json.loads((wd / PARAMS_FILE).read_text()).get('overlap_every')} steps"},
         command=cmd, version=yade_version())
     result.save(wd)
     if status == "failed":

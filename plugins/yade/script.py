@@ -33,8 +33,8 @@ from pathlib import Path
 import numpy as np
 
 from ..base import DEMSettings, EngineError
-from ..dem import (GRAVITY, end_criterion, engine_restitution, insertion_plan, mass_properties, rain_sequence,
-                   random_placement, settle_speed, species_plan, time_step)
+from ..dem import (GRAVITY, end_criterion, engine_restitution, insertion_plan, mass_properties, overlap_sample_steps,
+                   rain_sequence, random_placement, settle_speed, species_plan, time_step)
 
 __all__ = ["build_script", "write_script", "SCRIPT_FILE", "PARAMS_FILE", "RESULT_FILE", "SPHERES_FILE"]
 
@@ -259,6 +259,18 @@ rain()
 '''
 
 _LOOP = '''
+# largest sphere-sphere overlap of the run, relative to the pair's 2 r1 r2 / (r1 + r2), every few steps
+RESULT["overlap_peak"] = 0.0
+
+
+def track_overlap():
+    try:
+        RESULT["overlap_peak"] = max(RESULT["overlap_peak"], utils.maxOverlapRatio())
+    except Exception:       # no sphere-sphere contact yet
+        pass
+
+
+O.engines = O.engines + [PyRunner(command="track_overlap()", iterPeriod=P["overlap_every"])]
 N = len(P["body_species"])
 crit = P["criterion"]
 nok = 0
@@ -404,6 +416,7 @@ def build_script(scene, settings: DEMSettings | None = None) -> tuple[str, dict]
         "energy_blowup": settings.energy_blowup * plan.energy_bound,
         "z_lost": -2 * rb * L, "bounds": bounds,
         "rain_every": None if plan.rain_interval is None else max(1, int(plan.rain_interval / dt / 4)),
+        "overlap_every": overlap_sample_steps(ts),
     }
     only_spheres = all(sp.is_sphere for sp in species)
     parts = [_HEAD.format(scene=repr(scene).replace("\n", " "))]

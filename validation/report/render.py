@@ -527,6 +527,9 @@ def write_report(out, results, summary, comparison=None):
                 .replace("|", "/")[:300] + " |")
         add("")
 
+    L += _drop_section(results)
+    L += _overlap_section(results)
+
     # ------------------------------------------------------------------ 5/6
     add("## 5. Software, machine, seeds\n")
     add("| software | version |")
@@ -613,3 +616,66 @@ def _limit_section(main, matched, dem):
                  + "; ".join(f"{ENGINE_LABEL[e]} {sc} Z/sphere {_fmt(_v(r, 'z_sphere'), _e(r, 'z_sphere'), 3)}"
                              for sc, e, r in zs) + ".\n")
     return "\n".join(L)
+
+
+#: largest accepted |e_YADE - e_LIGGGHTS| of a drop test (docs/contact-physics.md)
+DROP_TOLERANCE = 0.02
+
+
+def _drop_section(results) -> list[str]:
+    """Drop tests (group "drop"): both engines side by side per template and orientation."""
+    rows = {}
+    for r in results:
+        t = r["task"]
+        if t.get("group") != "drop":
+            continue
+        key = (t["scene_name"], t["params"].get("component", 0), t["params"]["orientation"])
+        rows.setdefault(key, {})[t["engine"]] = r
+    if not rows:
+        return []
+    L = ["### Drop tests: one contact physics in LIGGGHTS and YADE\n",
+         "One body of the scene's template onto the floor at 1 m/s, no gravity (plugins/drop.py); e = rebound / "
+         "impact speed of the centre of mass at the scene runs' time step, ± its change when the step is halved; "
+         "peak overlap in radii of the contacting sphere; contacts = most spheres on the floor at once. "
+         f"Target |Δe| ≤ {DROP_TOLERANCE} (docs/contact-physics.md).\n",
+         "| scene | template | orientation | e LIGGGHTS | e YADE | \\|Δe\\| | peak overlap L / Y (r) | contacts L / Y | |",
+         "|---|---|---|---|---|---|---|---|---|"]
+    for (sc, comp, o), d in sorted(rows.items()):
+        lg, yd = d.get("liggghts"), d.get("yade")
+        tpl = next((x["info"].get("template") for x in (lg, yd) if x and x.get("info", {}).get("template")), "–")
+        el = _v(lg, "restitution") if lg and _ok(lg) else None
+        ey = _v(yd, "restitution") if yd and _ok(yd) else None
+        diff = abs(el - ey) if el is not None and ey is not None else None
+        verdict = "–" if diff is None else ("ok" if diff <= DROP_TOLERANCE else "**above**")
+        po = " / ".join(_fmt(_v(x, "peak_overlap"), None, 4) if x and _ok(x) else "–" for x in (lg, yd))
+        nc = " / ".join(str(_v(x, "max_contacts")) if x and _ok(x) else "–" for x in (lg, yd))
+        L.append(f"| {sc} | {tpl} | {o} | {_fmt(el, _e(lg, 'restitution')) if el is not None else '–'} | "
+                 f"{_fmt(ey, _e(yd, 'restitution')) if ey is not None else '–'} | "
+                 f"{'–' if diff is None else f'{diff:.4f}'} | {po} | {nc} | {verdict} |")
+    L.append("")
+    return L
+
+
+#: transient overlaps above this (in sphere radii) are flagged: the Hertz contact radius sqrt(delta r)
+#: is then above 0.3 r, outside the small-strain range the law is derived for
+OVERLAP_PEAK_BOUND = 0.1
+
+
+def _overlap_section(results) -> list[str]:
+    """Largest overlap during every DEM run (metric ``overlap_peak``), flagged above the bound."""
+    rs = [r for r in results if r["task"]["engine"] in ("liggghts", "yade") and _ok(r)
+          and _v(r, "overlap_peak") is not None]
+    if not rs:
+        return []
+    L = ["### Transient overlaps of the DEM runs\n",
+         "Largest sphere–sphere overlap during the run (sampled five times per shortest Hertz contact), in radii "
+         "(LIGGGHTS: of the smallest sphere; YADE: 2 r1 r2 / (r1 + r2)), against the overlap left in the settled bed. "
+         f"Runs above {OVERLAP_PEAK_BOUND} r are flagged.\n",
+         "| task | peak overlap (r) | final overlap (r) | |", "|---|---|---|---|"]
+    for r in sorted(rs, key=lambda x: x["id"]):
+        pk = _v(r, "overlap_peak")
+        fin = r.get("run", {}).get("overlap_max")
+        L.append(f"| {r['id']} | {pk:.4f} | {'–' if fin is None else f'{fin:.4f}'} | "
+                 f"{'**above bound**' if pk > OVERLAP_PEAK_BOUND else 'ok'} |")
+    L.append("")
+    return L

@@ -185,6 +185,23 @@ def _extremes(full: bool):
     return ex
 
 
+def _drops(scene_names, orientations=("end-on", "flat", "random:1"), speed=1.0):
+    """Drop tests (group "drop"): every template of each scene, both engines, one body onto the
+    floor at ``speed`` m/s without gravity (plugins.drop); a sphere is dropped once (its
+    orientation does not matter)."""
+    out = []
+    for name in scene_names:
+        for ci, comp in enumerate(SCENES[name][0]):
+            sphere = comp["shape"] == "sphere"
+            for o in (orientations[:1] if sphere else orientations):
+                for engine in ("liggghts", "yade"):
+                    tag = f"c{ci}/" if len(SCENES[name][0]) > 1 else ""
+                    out.append({"id": f"drop/{engine}/{name}/{tag}{o}", "engine": engine, "scene_name": name,
+                                "group": "drop", "scene": _recipe(name, 1, SCENES[name][1]), "settings": {},
+                                "params": {"orientation": o, "speed": speed, "component": ci}, "timeout": 600})
+    return out
+
+
 def quick():
     tasks = []
     for name in SCENES:
@@ -206,6 +223,7 @@ def quick():
     tasks += _refusals("yade", "sphere-mono", 500, 6.0)
     tasks += _sweep("liggghts", "sphere-mono", 500, 6.0, (1.0,), (0.0, 0.3), ("batch", "rain"), timeout=900)
     tasks += _extremes(full=False)
+    tasks += _drops(("sphere-mono", "dimer", "rod-3"))
     return tasks
 
 
@@ -267,6 +285,7 @@ def full():
     for name, n, base in (("sphere-mono", 500, 6.0), ("rod-3", 250, 7.0)):
         tasks.append(_sdbd_matched(name, n, base))
     tasks += _extremes(full=True)
+    tasks += _drops(tuple(SCENES))
     seen, out = set(), []
     for t in tasks:
         if t["id"] not in seen:

@@ -218,6 +218,7 @@ def _run_info(packing, wall: float) -> dict:
             if k in ts:
                 info[k] = ts[k]
         ov = meta.get("readback", {}).get("overlap", {})
+        info["overlap_peak"] = (run.get("details") or {}).get("overlap_peak")
         info["overlap_max"] = ov.get("max")
         info["overlap_mean"] = ov.get("mean")
         info["rigidity_strain"] = meta.get("readback", {}).get("rigidity_max_relative_strain")
@@ -389,6 +390,9 @@ def _execute(spec: dict, res: dict, workdir_root: str | None):
         raise RuntimeError("test-sleep task woke up")
     scene = build_scene(spec["scene"])
     res["info"]["scene"] = repr(scene)
+    if spec.get("group") == "drop":
+        _execute_drop(spec, scene, res, workdir_root)
+        return
     if engine == "sdbd":
         import sdbd
         res["run"]["jit_warmup_seconds"] = _warm_up()
@@ -407,6 +411,9 @@ def _execute(spec: dict, res: dict, workdir_root: str | None):
         res["info"]["workdir"] = str(wd)
     wall = time.perf_counter() - t0
     res["run"].update(_run_info(packing, wall))
+    if res["run"].get("overlap_peak") is not None:
+        # largest sphere-sphere overlap during the run (not only at the end), in radii
+        res["metrics"]["overlap_peak"] = {"value": float(res["run"]["overlap_peak"]), "err": None}
     opts = spec.get("measure", {})
     t2 = time.perf_counter()
     res["verify"] = _verify(packing, opts).get("verify", {})
@@ -441,4 +448,38 @@ def _execute(spec: dict, res: dict, workdir_root: str | None):
         except ValueError as exc:
             res["notes"].append(f"phi(z) not measured: {exc}")
     res["measure_time"] = time.perf_counter() - t1
+    res["status"] = "ok"
+
+
+def _execute_drop(spec: dict, scene, res: dict, workdir_root: str | None):
+    """A drop test (plugins.drop) of the scene's template ``params.component`` (default 0) at
+    ``params.orientation`` and ``params.speed`` m/s, run at the scene run's time step and at half
+    of it: ``restitution`` is the value at the scene's time step, its ``err`` the change when the
+    step is halved; ``peak_overlap`` is in radii of the contacting sphere."""
+    import tempfile
+
+    from plugins import DEMSettings
+    from plugins.drop import DropSpec, run_drop
+
+    p = spec.get("params", {})
+    settings = DEMSettings.from_dict(spec.get("settings", {}))
+    comp = scene.components[int(p.get("component", 0))]
+    root = Path(workdir_root or tempfile.gettempdir()) / (spec["id"].replace("/", "_") + "-" + res["key"][:10])
+    runs = []
+    for k, frac in enumerate((settings.dt_fraction, 0.5 * settings.dt_fraction)):
+        d = DropSpec(comp.template, scene.material, scene.length_unit, orientation=p.get("orientation", "end-on"),
+                     speed=float(p.get("speed", 1.0)), dt_fraction=frac)
+        runs.append(run_drop(d, spec["engine"], root / f"dt{k}", timeout=spec.get("timeout")))
+    r, half = runs
+    res["metrics"]["restitution"] = {"value": r.restitution, "err": abs(r.restitution - half.restitution)}
+    res["metrics"]["peak_overlap"] = {"value": r.peak_overlap, "err": abs(r.peak_overlap - half.peak_overlap)}
+    res["metrics"]["max_contacts"] = {"value": r.max_contacts, "err": None}
+    res["metrics"]["impacts"] = {"value": r.impacts, "err": None}
+    res["run"].update({"engine_wall_time": sum(x.wall_time for x in runs), "steps": r.steps, "dt": r.dt,
+                       "simulated_time": r.simulated_time, "engine_version": r.version,
+                       "separated": r.separated, "restitution_half_dt": half.restitution})
+    res["info"]["workdir"] = str(root)
+    res["info"]["template"] = comp.template.name
+    if not (r.separated and half.separated):
+        res["notes"].append("the body had not left the floor for good at max_time: restitution is the last V_z")
     res["status"] = "ok"
