@@ -49,6 +49,7 @@ __all__ = [
     "random_placement",
     "rain_sequence",
     "assemble_packing",
+    "unwrap_bodies",
     "overlap_stats",
 ]
 
@@ -677,6 +678,44 @@ def overlap_stats(centers, radii, body, periodic, box, walls=None, fixed_centers
             "worst_pair": worst}
 
 
+def unwrap_order(ref: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A spanning tree of a template's spheres built from its shortest centre-to-centre links
+    (Prim): ``(child, parent)`` index arrays in an order where every parent comes first.  Every
+    link is at most the longest edge any spanning tree needs, so unwrapping along it holds while
+    that edge is below half a period, whatever the body's extent."""
+    m = len(ref)
+    d = np.linalg.norm(ref[:, None, :] - ref[None, :, :], axis=2)
+    in_tree = np.zeros(m, bool)
+    in_tree[0] = True
+    best = d[0].copy()
+    parent_of = np.zeros(m, int)
+    child, parent = [], []
+    for _ in range(m - 1):
+        k = int(np.argmin(np.where(in_tree, np.inf, best)))
+        child.append(k)
+        parent.append(int(parent_of[k]))
+        in_tree[k] = True
+        closer = d[k] < best
+        best = np.where(closer, d[k], best)
+        parent_of = np.where(closer, k, parent_of)
+    return np.array(child, int), np.array(parent, int)
+
+
+def unwrap_bodies(p: np.ndarray, ref: np.ndarray, box, periodic) -> None:
+    """Undo periodic wrapping of bodies in place: ``p`` (k, m, 3) sphere centres of k bodies of one
+    template (``ref`` (m, 3)), each sphere moved to the image nearest its parent in
+    :func:`unwrap_order`.  Valid for bodies of any extent up to the scene's limit as long as the
+    template's longest spanning-tree link is below half a period (a link of touching or overlapping
+    spheres is at most their two radii)."""
+    if p.shape[1] == 1:
+        return
+    child, parent = unwrap_order(ref)
+    for ax in (0, 1):
+        if periodic[ax]:
+            for c, q in zip(child, parent):
+                p[:, c, ax] -= box[ax] * np.round((p[:, c, ax] - p[:, q, ax]) / box[ax])
+
+
 def assemble_packing(scene, settings: DEMSettings, species: list[Species], positions_si: np.ndarray,
                      radii_si: np.ndarray, body_key: np.ndarray, order_key: np.ndarray,
                      sphere_species: np.ndarray, engine: str, meta: dict):
@@ -743,12 +782,8 @@ def assemble_packing(scene, settings: DEMSettings, species: list[Species], posit
             raise EngineError(f"{engine}: sphere radii of species {sp.index} ({sp.template.name} x {sp.scale:g}) "
                               f"do not match the template (max difference "
                               f"{np.max(np.abs(r - ref_r[None, :])):.3e})")
-        # unwrap each body across periodic boundaries, relative to its first sphere
-        for ax in (0, 1):
-            if per[ax]:
-                d = p[:, :, ax] - p[:, :1, ax]
-                p[:, :, ax] -= box[ax] * np.round(d / box[ax])
         ref = sp.centers()
+        unwrap_bodies(p, ref, box, per)
         if m == 1:
             rr = np.broadcast_to(np.eye(3), (len(sel), 3, 3)).copy()
             t = p[:, 0, :]

@@ -71,3 +71,22 @@ def test_both_engines_give_one_restitution(tmp_path, shape, orientation):
         assert r.max_contacts == (2 if orientation == "flat" else 1)
     assert abs(res["yade"].restitution - res["liggghts"].restitution) <= 0.02
     assert res["yade"].peak_overlap == pytest.approx(res["liggghts"].peak_overlap, rel=0.05)
+
+
+def test_bodies_longer_than_half_a_period_are_unwrapped():
+    """A rod of 8 touching spheres (extent 8) in a period of 10 (the old unwrapping relative to
+    the first sphere held only below 5): wrapped sphere by sphere, unwrapped back exactly."""
+    from plugins.dem import unwrap_bodies
+
+    ref = np.column_stack([np.arange(8.0) - 3.5, np.zeros(8), np.zeros(8)])
+    rng = np.random.default_rng(4)
+    box = np.array([10.0, 10.0, 1e9])
+    rot = np.stack([np.eye(3), np.array([[0, -1, 0], [1, 0, 0], [0, 0, 1.0]])])
+    shift = rng.uniform(0, 10, (2, 3))
+    true = np.einsum("nij,mj->nmi", rot, ref) + shift[:, None, :]
+    wrapped = true.copy()
+    wrapped[:, :, :2] = np.mod(wrapped[:, :, :2], 10.0)
+    unwrap_bodies(wrapped, ref, box, (True, True))
+    d = wrapped - true
+    assert np.allclose(d - d[:, :1, :], 0.0, atol=1e-12)          # rigid again, up to one period shift
+    assert np.allclose(d[:, 0, :2] / 10.0, np.round(d[:, 0, :2] / 10.0), atol=1e-12)
