@@ -3,8 +3,8 @@
 What the deck contains, and what it leaves out:
 
 * box ``boundary`` periodic exactly where the scene is; a ``wall/gran`` primitive plane for each
-  wall the scene has (none otherwise); fixed spheres (``create_atoms single``, never integrated)
-  only when the scene has some;
+  wall the scene has (none otherwise); fixed spheres (``create_atoms single``, never integrated,
+  in a ``freeze`` group so that their contacts are damped like a wall's) only when the scene has some;
 * one template per species (see :func:`plugins.dem.species_plan`):
   ``particletemplate/sphere`` for single spheres, ``particletemplate/multisphere`` otherwise.
   Multisphere mass properties are passed explicitly (``mass``, ``inertia_tensor``,
@@ -197,6 +197,10 @@ def build_deck(scene, settings: DEMSettings | None = None) -> tuple[str, dict]:
             add(f"create_atoms {fixed_type} single {_g(x[0])} {_g(x[1])} {_g(x[2])} units box")
         for i, r in enumerate(scene.fixed_radii):
             add(f"set atom {i + 1} diameter {_g(2 * r * L)} density {_g(mat.density)}")
+        # frozen: a contact with them is damped with the body's mass alone, as a wall's (without the
+        # freeze group the fixed sphere's own mass enters m*: a sphere rebounds at 0.44 instead of 0.29)
+        add(f"group fixed_spheres type {fixed_type}")
+        add("fix freeze_fixed fixed_spheres freeze")
     # ------------------------------------------------------------------ templates
     ms_mass = {}
     for sp in species:
