@@ -239,7 +239,8 @@ def test_material_options_appear_only_when_needed():
     assert "soft_particles yes" in deck
     assert "rolling_friction epsd" in deck and "coefficientRollingFriction" in deck
     script, d = build_script(soft)
-    assert d["params"]["rolling"]["eta"] == 0.1 and d["params"]["rolling"]["krot"] > 0
+    # YADE caps the rolling moment at eta (r1 + r2) / 2 Fn: eta = mu_r / 2 is epsd's mu_r R* Fn (docs/contact-physics.md)
+    assert d["params"]["rolling"]["eta"] == pytest.approx(0.05) and d["params"]["rolling"]["krot"] > 0
 
 
 def test_inclined_walls_are_refused_by_the_exporters():
