@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -33,12 +34,16 @@ __all__ = [
     "GRAVITY",
     "rayleigh_time",
     "hertz_contact_time",
+    "damping_ratio",
+    "tension_free_restitution",
+    "engine_restitution",
     "Species",
     "species_plan",
     "mass_properties",
     "InsertionPlan",
     "insertion_plan",
     "time_step",
+    "overlap_sample_steps",
     "settle_speed",
     "end_criterion",
     "random_quaternions",
@@ -51,6 +56,7 @@ __all__ = [
     "simulated_time_limit",
     "ROUND_MODES",
     "assemble_packing",
+    "unwrap_bodies",
     "overlap_stats",
 ]
 
@@ -88,6 +94,68 @@ def hertz_contact_time(radius: float, density: float, youngs_modulus: float, poi
     m_eff, r_eff = m / 2.0, radius / 2.0
     e_eff = youngs_modulus / (2.0 * (1.0 - poisson_ratio**2))
     return 2.868 * (m_eff**2 / (r_eff * e_eff**2 * velocity)) ** 0.2
+
+
+def damping_ratio(restitution: float) -> float:
+    """``beta = -ln e / sqrt(ln^2 e + pi^2)``: the damping ratio both engines derive from the
+    restitution coefficient they are given (LIGGGHTS' Hertz model, YADE's ``betan``/``betas`` over
+    ``sqrt(5/6)``)."""
+    if not 0.0 < restitution < 1.0:
+        raise ValueError(f"restitution must lie in (0, 1), got {restitution!r}")
+    ln_e = math.log(restitution)
+    return -ln_e / math.sqrt(ln_e * ln_e + math.pi * math.pi)
+
+
+def tension_free_restitution(beta: float) -> float:
+    """Restitution of a Hertz contact with viscous damping ``2 sqrt(5/6) beta sqrt(m* k_n)``
+    (``k_n = dF/d delta``) whose total normal force is never attractive.
+
+    Dimensionless: ``x'' = -max(0, x^1.5 + c x^0.25 x')``, ``c = 2 sqrt(5/6) beta sqrt(1.5)``, from
+    ``x = 0, x' = 1`` to the return to ``x = 0``; the result depends on ``beta`` only (not on mass,
+    stiffness or speed).  Without the cut-off the same integral gives ``exp(-pi beta / sqrt(1 - beta^2))``
+    (the engines' nominal restitution, to 1e-9).
+    """
+    from scipy.integrate import solve_ivp
+
+    c = 2.0 * math.sqrt(5.0 / 6.0) * beta * math.sqrt(1.5)
+
+    def rhs(_t, y):
+        x = max(y[0], 0.0)
+        return [y[1], -max(0.0, x**1.5 + c * x**0.25 * y[1])]
+
+    def back(_t, y):
+        return y[0]
+    back.terminal, back.direction = True, -1
+    sol = solve_ivp(rhs, (0.0, 1e3), [0.0, 1.0], method="DOP853", events=back, rtol=1e-9, atol=1e-12)
+    return float(-sol.y_events[0][0][1])
+
+
+#: lowest restitution a tension-free damped Hertz contact reaches (beta -> 1)
+MIN_TENSION_FREE_RESTITUTION = 0.136
+
+
+@lru_cache(maxsize=64)
+def engine_restitution(restitution: float) -> float:
+    """The restitution coefficient handed to LIGGGHTS and YADE so that a sphere hitting a plane or
+    a sphere head on rebounds at ``restitution`` although the contact force is never attractive
+    (both engines cut the attractive end of the damped force off, which alone turns a nominal
+    0.3 into 0.397).  Solves ``tension_free_restitution(beta) = restitution`` for the damping
+    ratio and returns the nominal coefficient of that ratio, ``exp(-pi beta / sqrt(1 - beta^2))``.
+
+    Raises
+    ------
+    ValueError
+        ``restitution`` outside (MIN_TENSION_FREE_RESTITUTION, 1].
+    """
+    from scipy.optimize import brentq
+
+    if restitution == 1.0:
+        return 1.0                                       # no damping, nothing to cut off
+    if not MIN_TENSION_FREE_RESTITUTION < restitution < 1.0:
+        raise ValueError(f"restitution {restitution!r} cannot be reached by a tension-free damped Hertz contact "
+                         f"(range {MIN_TENSION_FREE_RESTITUTION} .. 1)")
+    beta = brentq(lambda b: tension_free_restitution(b) - restitution, 1e-9, 0.999999, xtol=1e-9)
+    return float(math.exp(-math.pi * beta / math.sqrt(1.0 - beta * beta)))
 
 
 # ------------------------------------------------------------------------------ species
@@ -426,6 +494,12 @@ def time_step(scene, settings: DEMSettings, species: list[Species], plan: Insert
             "hertz_time": t_h, "impact_velocity": plan.impact_velocity, "steps_per_contact": steps}
 
 
+def overlap_sample_steps(ts: dict) -> int:
+    """Steps between two samples of the largest contact overlap: a fifth of the shortest Hertz
+    contact expected (so a sample falls within about 5 % of the peak of every impact)."""
+    return max(1, int(ts["steps_per_contact"] // 5))
+
+
 # ------------------------------------------------------------------------------ rotations
 def random_quaternions(n: int, rng: np.random.Generator) -> np.ndarray:
     """Uniformly distributed unit quaternions ``(w, x, y, z)`` (Shoemake)."""
@@ -673,6 +747,44 @@ def overlap_stats(centers, radii, body, periodic, box, walls=None, fixed_centers
             "worst_pair": worst}
 
 
+def unwrap_order(ref: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A spanning tree of a template's spheres built from its shortest centre-to-centre links
+    (Prim): ``(child, parent)`` index arrays in an order where every parent comes first.  Every
+    link is at most the longest edge any spanning tree needs, so unwrapping along it holds while
+    that edge is below half a period, whatever the body's extent."""
+    m = len(ref)
+    d = np.linalg.norm(ref[:, None, :] - ref[None, :, :], axis=2)
+    in_tree = np.zeros(m, bool)
+    in_tree[0] = True
+    best = d[0].copy()
+    parent_of = np.zeros(m, int)
+    child, parent = [], []
+    for _ in range(m - 1):
+        k = int(np.argmin(np.where(in_tree, np.inf, best)))
+        child.append(k)
+        parent.append(int(parent_of[k]))
+        in_tree[k] = True
+        closer = d[k] < best
+        best = np.where(closer, d[k], best)
+        parent_of = np.where(closer, k, parent_of)
+    return np.array(child, int), np.array(parent, int)
+
+
+def unwrap_bodies(p: np.ndarray, ref: np.ndarray, box, periodic) -> None:
+    """Undo periodic wrapping of bodies in place: ``p`` (k, m, 3) sphere centres of k bodies of one
+    template (``ref`` (m, 3)), each sphere moved to the image nearest its parent in
+    :func:`unwrap_order`.  Valid for bodies of any extent up to the scene's limit as long as the
+    template's longest spanning-tree link is below half a period (a link of touching or overlapping
+    spheres is at most their two radii)."""
+    if p.shape[1] == 1:
+        return
+    child, parent = unwrap_order(ref)
+    for ax in (0, 1):
+        if periodic[ax]:
+            for c, q in zip(child, parent):
+                p[:, c, ax] -= box[ax] * np.round((p[:, c, ax] - p[:, q, ax]) / box[ax])
+
+
 def assemble_packing(scene, settings: DEMSettings, species: list[Species], positions_si: np.ndarray,
                      radii_si: np.ndarray, body_key: np.ndarray, order_key: np.ndarray,
                      sphere_species: np.ndarray, engine: str, meta: dict):
@@ -739,12 +851,8 @@ def assemble_packing(scene, settings: DEMSettings, species: list[Species], posit
             raise EngineError(f"{engine}: sphere radii of species {sp.index} ({sp.template.name} x {sp.scale:g}) "
                               f"do not match the template (max difference "
                               f"{np.max(np.abs(r - ref_r[None, :])):.3e})")
-        # unwrap each body across periodic boundaries, relative to its first sphere
-        for ax in (0, 1):
-            if per[ax]:
-                d = p[:, :, ax] - p[:, :1, ax]
-                p[:, :, ax] -= box[ax] * np.round(d / box[ax])
         ref = sp.centers()
+        unwrap_bodies(p, ref, box, per)
         if m == 1:
             rr = np.broadcast_to(np.eye(3), (len(sel), 3, 3)).copy()
             t = p[:, 0, :]

@@ -3,8 +3,8 @@
 What the deck contains, and what it leaves out:
 
 * box ``boundary`` periodic exactly where the scene is; a ``wall/gran`` primitive plane for each
-  wall the scene has (none otherwise); fixed spheres (``create_atoms single``, never integrated)
-  only when the scene has some;
+  wall the scene has (none otherwise); fixed spheres (``create_atoms single``, never integrated,
+  in a ``freeze`` group so that their contacts are damped like a wall's) only when the scene has some;
 * one template per species (see :func:`plugins.dem.species_plan`):
   ``particletemplate/sphere`` for single spheres, ``particletemplate/multisphere`` otherwise.
   Multisphere mass properties are passed explicitly (``mass``, ``inertia_tensor``,
@@ -32,8 +32,8 @@ from pathlib import Path
 import numpy as np
 
 from ..base import DEMSettings, EngineError
-from ..dem import (GRAVITY, ROUND_MODES, end_criterion, entry_rounds, insertion_plan, mass_properties, settle_speed,
-                   species_plan, time_step)
+from ..dem import (GRAVITY, ROUND_MODES, end_criterion, engine_restitution, entry_rounds, insertion_plan,
+                   mass_properties, overlap_sample_steps, settle_speed, species_plan, time_step)
 
 __all__ = ["build_deck", "write_deck", "DUMP_FILE", "DECK_FILE", "INFO_FILE", "next_prime"]
 
@@ -122,6 +122,72 @@ def _rounds(add, scene, plan, species, body_species, seed: int, v0: float, dt: f
             "round_log": "SDBD_ROUND k z_top n_atoms z_min_centre vz_cm (SI)"}
 
 
+def preamble_lines(periodic) -> list[str]:
+    """SI units, sphere atoms, one serial process; x/y boundaries periodic where ``periodic`` says."""
+    return ["atom_style sphere", "atom_modify map array", "units si",
+            "boundary {} {} f".format(*("p" if p else "f" for p in periodic)), "newton off",
+            "communicate single vel yes", "processors 1 1 1"]
+
+
+def stiffness_flag_lines(mat) -> list[str]:
+    """LIGGGHTS refuses Young's moduli outside [SOFT_LIMIT, HARD_LIMIT] unless told they are meant."""
+    if mat.youngs_modulus < SOFT_LIMIT:
+        return [f"soft_particles yes   # E = {mat.youngs_modulus:g} Pa is below LIGGGHTS' {SOFT_LIMIT:g} Pa limit"]
+    if mat.youngs_modulus > HARD_LIMIT:
+        return [f"hard_particles yes   # E = {mat.youngs_modulus:g} Pa is above LIGGGHTS' {HARD_LIMIT:g} Pa limit"]
+    return []
+
+
+def overlap_tracking_lines(every: int, r_min: float) -> list[str]:
+    """The largest sphere-sphere overlap of the run so far, relative to the smallest sphere radius
+    ``r_min`` (m): sampled every ``every`` steps, kept by ``ave/histo``'s running maximum
+    (``f_overlap_track[4]``), printed as ``SDBD_OVERLAP_PEAK`` at the end."""
+    return ["compute contact_overlaps all pair/gran/local delta",
+            "compute overlap_max all reduce max c_contact_overlaps[1]",
+            f"variable overlap_now equal c_overlap_max/{_g(r_min)}",
+            f"fix overlap_track all ave/histo {every} 1 {every} 0.0 1.0 10 v_overlap_now mode scalar ave running",
+            "variable overlap_peak equal f_overlap_track[4]"]
+
+
+def contact_model(mat, settings: DEMSettings) -> str:
+    """The granular model of every contact (pairs and walls): Hertz normal force with its
+    viscous damping, tangential history, and ``epsd`` rolling resistance when the material has
+    some; see ``docs/contact-physics.md``."""
+    return "model hertz tangential history" + (" rolling_friction epsd" if mat.rolling_friction > 0 else "")
+
+
+#: keywords after the model (and, for walls, after the primitive): no attractive normal force at the
+#: end of a damped contact (YADE's Mindlin law with betan/betas clamps the same way)
+CONTACT_KEYWORDS = "limitForce on"
+
+
+def contact_lines(mat, n_types: int, settings: DEMSettings) -> tuple[list[str], str]:
+    """Deck lines of the material (identical for every atom type) and the pair style; returns
+    them and the model string the walls must use too."""
+    lines = ["# material (scene.material, identical for every atom type)",
+             f"fix m_E all property/global youngsModulus peratomtype {' '.join([_g(mat.youngs_modulus)] * n_types)}",
+             f"fix m_nu all property/global poissonsRatio peratomtype {' '.join([_g(mat.poisson_ratio)] * n_types)}",
+             f"# restitution {mat.restitution:g} of a tension-free contact: Hertz damping coefficient "
+             f"{engine_restitution(mat.restitution):.6g} with limitForce on (docs/contact-physics.md)",
+             f"fix m_e all property/global coefficientRestitution peratomtypepair {n_types} "
+             f"{_pairs(n_types, engine_restitution(mat.restitution))}",
+             f"fix m_mu all property/global coefficientFriction peratomtypepair {n_types} {_pairs(n_types, mat.friction)}"]
+    if mat.rolling_friction > 0:
+        lines += [f"fix m_rmu all property/global coefficientRollingFriction peratomtypepair {n_types} "
+                  f"{_pairs(n_types, mat.rolling_friction)}",
+                  f"fix m_rvd all property/global coefficientRollingViscousDamping peratomtypepair {n_types} "
+                  f"{_pairs(n_types, settings.rolling_viscous_damping)}"]
+    model = contact_model(mat, settings)
+    lines += [f"pair_style gran {model} {CONTACT_KEYWORDS}", "pair_coeff * *"]
+    return lines, model
+
+
+def wall_line(k: int, model: str, axis: int, coord_si: float) -> str:
+    """A ``wall/gran`` primitive plane normal to ``axis`` at ``coord_si`` (m), contact model ``model``."""
+    return (f"fix wall_{k} all wall/gran {model} primitive type 1 {'xyz'[int(axis)]}plane {_g(coord_si)} "
+            f"{CONTACT_KEYWORDS}")
+
+
 def build_deck(scene, settings: DEMSettings | None = None) -> tuple[str, dict]:
     """The deck text and a JSON-serialisable description of everything derived for it."""
     settings = settings or DEMSettings()
@@ -155,13 +221,7 @@ def build_deck(scene, settings: DEMSettings | None = None) -> tuple[str, dict]:
     add(f"# sdbd -> LIGGGHTS deck (generated; do not edit). {scene!r}")
     add(f"# SI units: lengths are scene lengths x {L!r} m. Time step {dt:.6e} s = {settings.dt_fraction:g} "
         f"x Rayleigh time {ts['rayleigh_time']:.6e} s of the smallest sphere (r = {r_min:.4e} m).")
-    add("atom_style sphere")
-    add("atom_modify map array")
-    add("units si")
-    add("boundary {} {} f".format(*("p" if p else "f" for p in scene.periodic)))
-    add("newton off")
-    add("communicate single vel yes")
-    add("processors 1 1 1")
+    lines += preamble_lines(scene.periodic)
     # ------------------------------------------------------------------ box
     lo, hi = [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]
     for ax in (0, 1):
@@ -176,26 +236,10 @@ def build_deck(scene, settings: DEMSettings | None = None) -> tuple[str, dict]:
     add(f"create_box {n_types} domain")
     add(f"neighbor {_g(r_min)} bin")
     add("neigh_modify delay 0")
-    if mat.youngs_modulus < SOFT_LIMIT:
-        add(f"soft_particles yes   # E = {mat.youngs_modulus:g} Pa is below LIGGGHTS' {SOFT_LIMIT:g} Pa limit")
-    if mat.youngs_modulus > HARD_LIMIT:
-        add(f"hard_particles yes   # E = {mat.youngs_modulus:g} Pa is above LIGGGHTS' {HARD_LIMIT:g} Pa limit")
+    lines += stiffness_flag_lines(mat)
     # ------------------------------------------------------------------ material
-    add("# material (scene.material, identical for every atom type)")
-    add(f"fix m_E all property/global youngsModulus peratomtype {' '.join([_g(mat.youngs_modulus)] * n_types)}")
-    add(f"fix m_nu all property/global poissonsRatio peratomtype {' '.join([_g(mat.poisson_ratio)] * n_types)}")
-    add(f"fix m_e all property/global coefficientRestitution peratomtypepair {n_types} {_pairs(n_types, mat.restitution)}")
-    add(f"fix m_mu all property/global coefficientFriction peratomtypepair {n_types} {_pairs(n_types, mat.friction)}")
-    rolling = ""
-    if mat.rolling_friction > 0:
-        add(f"fix m_rmu all property/global coefficientRollingFriction peratomtypepair {n_types} "
-            f"{_pairs(n_types, mat.rolling_friction)}")
-        add(f"fix m_rvd all property/global coefficientRollingViscousDamping peratomtypepair {n_types} "
-            f"{_pairs(n_types, settings.rolling_viscous_damping)}")
-        rolling = " rolling_friction epsd"
-    model = f"model hertz tangential history{rolling}"
-    add(f"pair_style gran {model}")
-    add("pair_coeff * *")
+    contact, model = contact_lines(mat, n_types, settings)
+    lines += contact
     add(f"timestep {_g(dt)}")
     add(f"fix gravity all gravity {_g(GRAVITY)} vector 0.0 0.0 -1.0")
     # ------------------------------------------------------------------ walls
@@ -203,7 +247,7 @@ def build_deck(scene, settings: DEMSettings | None = None) -> tuple[str, dict]:
     if walls:
         add("# walls of the scene (primitive planes)")
     for k, (ax, coord, _sign) in enumerate(walls):
-        add(f"fix wall_{k} all wall/gran {model} primitive type 1 {'xyz'[int(ax)]}plane {_g(coord * L)}")
+        add(wall_line(k, model, ax, coord * L))
     # ------------------------------------------------------------------ insertion groups/regions
     if single:
         add("group mobile_spheres region domain   # empty: inserted single spheres join it")
@@ -214,6 +258,10 @@ def build_deck(scene, settings: DEMSettings | None = None) -> tuple[str, dict]:
             add(f"create_atoms {fixed_type} single {_g(x[0])} {_g(x[1])} {_g(x[2])} units box")
         for i, r in enumerate(scene.fixed_radii):
             add(f"set atom {i + 1} diameter {_g(2 * r * L)} density {_g(mat.density)}")
+        # frozen: a contact with them is damped with the body's mass alone, as a wall's (without the
+        # freeze group the fixed sphere's own mass enters m*: a sphere rebounds at 0.44 instead of 0.29)
+        add(f"group fixed_spheres type {fixed_type}")
+        add("fix freeze_fixed fixed_spheres freeze")
     # ------------------------------------------------------------------ templates
     ms_mass = {}
     for sp in species:
@@ -282,6 +330,8 @@ def build_deck(scene, settings: DEMSettings | None = None) -> tuple[str, dict]:
         add("compute er_spheres mobile_spheres erotate/sphere")
         kin += ["c_ke_spheres", "c_er_spheres"]
     add(f"fix check_dt all check/timestep/gran {check_steps} 0.2 0.2")
+    overlap_every = overlap_sample_steps(ts)
+    lines += overlap_tracking_lines(overlap_every, r_min)
     add("variable natoms equal atoms")
     add(f"variable ketot equal {'+'.join(kin)}")
     v_set = settle_speed(settings, plan)
@@ -340,6 +390,7 @@ def build_deck(scene, settings: DEMSettings | None = None) -> tuple[str, dict]:
     add("label settled")
     add('print "SDBD_SETTLED kinetic energy ${ketot} J, moving fraction ${moving}"')
     add("label finish")
+    add('print "SDBD_OVERLAP_PEAK ${overlap_peak}"')
     if multi:
         cols = "id type id_multisphere x y z radius"
         fmt = "%d %d %d %.17g %.17g %.17g %.17g"
@@ -363,6 +414,7 @@ def build_deck(scene, settings: DEMSettings | None = None) -> tuple[str, dict]:
         "time_step": ts,
         "check_steps": check_steps,
         "max_checks": max_checks,
+        "overlap_sample_steps": overlap_every,
         "insertion": plan.to_dict(),
         "rain": rain,
         "rounds": round_info,
@@ -387,3 +439,70 @@ def write_deck(scene, workdir, settings: DEMSettings | None = None) -> Path:
     for stale in (DUMP_FILE, "run.json"):
         (wd / stale).unlink(missing_ok=True)
     return wd / DECK_FILE
+
+
+# ------------------------------------------------------------------------------ drop test
+DROP_DECK_FILE = "drop.in"
+DROP_DUMP_FILE = "drop.dump"
+
+
+def build_drop_deck(spec, setup: dict) -> str:
+    """Deck of a drop test (see :mod:`plugins.drop`): the scene run's preamble, material, contact
+    model and floor wall; one body of the template, already turned into the drop orientation
+    (``orientation template``), entering at ``-spec.speed`` along z; no gravity; every step dumped
+    (``id x y z vx vy vz``); the run stops once every sphere centre is above
+    ``setup["z_separated"]`` or after ``setup["n_steps_max"]`` steps."""
+    mat = spec.material
+    settings = spec.settings()
+    c, r = setup["centers"], setup["radii"]
+    rb = setup["bounding_radius"]
+    eps = rb                                           # LIGGGHTS needs a region volume it can sample
+    com = setup["com"]
+    half = 50.0 * rb                                   # room for sideways rebounds of turned bodies
+    lines = [f"# sdbd drop test -> LIGGGHTS (generated; do not edit). {spec.template.name}, {spec.orientation}, "
+             f"{spec.speed:g} m/s, no gravity"]
+    lines += preamble_lines((False, False))
+    lines += [f"region domain block {_g(-half)} {_g(half)} {_g(-half)} {_g(half)} {_g(-2 * rb)} "
+              f"{_g(setup['z_separated'] + 4 * rb)} units box", "create_box 1 domain",
+              f"neighbor {_g(float(r.min()))} bin", "neigh_modify delay 0"]
+    lines += stiffness_flag_lines(mat)
+    contact, model = contact_lines(mat, 1, settings)
+    lines += contact
+    lines += [f"timestep {_g(setup['dt'])}", wall_line(0, model, 2, 0.0)]
+    if len(r) == 1:
+        lines.append(f"fix tmpl_1 all particletemplate/sphere 10007 atom_type 1 density constant {_g(mat.density)} "
+                     f"radius constant {_g(r[0])}")
+    else:
+        sph = " ".join(f"{_g(x)} {_g(y)} {_g(z)} {_g(rr)}" for (x, y, z), rr in zip(c, r))
+        i = setup["inertia"]
+        i6 = [i[0, 0], i[0, 1], i[0, 2], i[1, 1], i[1, 2], i[2, 2]]
+        lines.append(f"fix tmpl_1 all particletemplate/multisphere 10007 atom_type 1 density constant "
+                     f"{_g(mat.density)} nspheres {len(r)} ntry {settings.liggghts_ntry} spheres {sph} type 1 "
+                     f"mass {_g(setup['mass'])} inertia_tensor {' '.join(_g(v) for v in i6)} use_density")
+    lines.append("fix dist_1 all particledistribution/discrete 20011 1 tmpl_1 1.0")
+    lines.append("fix integrate all multisphere" if len(r) > 1 else "fix integrate all nve/sphere")
+    # the bounding sphere must lie in the region (all_in): the centre of mass lands within eps above com
+    lines.append(f"region insert_region block {_g(-rb)} {_g(rb + eps)} {_g(-rb)} {_g(rb + eps)} "
+                 f"{_g(com[2] - rb)} {_g(com[2] + rb + eps)} units box")
+    lines.append(f"fix insert all insert/pack seed 30011 distributiontemplate dist_1 vel constant 0.0 0.0 "
+                 f"{_g(-spec.speed)} orientation template overlapcheck yes all_in yes insert_every once "
+                 f"region insert_region particles_in_region 1 ntry_mc 10000")
+    lines.append(f'dump trace all custom 1 {DROP_DUMP_FILE} id x y z vx vy vz')
+    lines.append('dump_modify trace format "%d %.17g %.17g %.17g %.17g %.17g %.17g"')
+    chunk = 50
+    lines += ["compute zlow all reduce min z", "variable zlow equal c_zlow",
+              "thermo_style custom step atoms c_zlow", f"thermo {chunk}", "thermo_modify lost error", "run 1",
+              f"variable k loop {int(math.ceil(setup['n_steps_max'] / chunk))}", "label drop_loop",
+              f"run {chunk} pre no post no",
+              f'if "${{zlow}} > {_g(setup["z_separated"])}" then "jump SELF separated"',
+              "next k", "jump SELF drop_loop", 'print "SDBD_DROP_NOT_SEPARATED"', "jump SELF finish",
+              "label separated", 'print "SDBD_DROP_SEPARATED"', "label finish", 'print "SDBD_DONE"']
+    return "\n".join(lines) + "\n"
+
+
+def write_drop_deck(spec, setup: dict, workdir) -> Path:
+    wd = Path(workdir)
+    wd.mkdir(parents=True, exist_ok=True)
+    (wd / DROP_DUMP_FILE).unlink(missing_ok=True)
+    (wd / DROP_DECK_FILE).write_text(build_drop_deck(spec, setup))
+    return wd / DROP_DECK_FILE
