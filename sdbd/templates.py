@@ -58,6 +58,25 @@ _OVERLAP_RTOL = 1e-12
 _FOUR_PI_3 = 4.0 * math.pi / 3.0
 _FOUR_PI_15 = 4.0 * math.pi / 15.0
 
+# Everything that feeds the engine (geometry, centre of mass, inertia) is computed with
+# elementwise products and numpy sums in a fixed order, never with ``@``/``dot``/``einsum``/
+# ``linalg``: BLAS kernels round differently on different CPUs, and one ULP in a centre of
+# mass changes the body frame and then the whole bed.
+
+
+def _norm3(v) -> float:
+    """Euclidean length of a 3-vector, independent of BLAS."""
+    x, y, z = float(v[0]), float(v[1]), float(v[2])
+    return math.sqrt(x * x + y * y + z * z)
+
+
+def _rotate(points: np.ndarray, rotation: np.ndarray) -> np.ndarray:
+    """``points @ rotation.T`` for ``points`` (n, 3) and a (3, 3) matrix, independent of BLAS."""
+    p0, p1, p2 = points[:, 0], points[:, 1], points[:, 2]
+    return np.column_stack(
+        [p0 * rotation[k, 0] + p1 * rotation[k, 1] + p2 * rotation[k, 2] for k in range(3)]
+    )
+
 
 # --------------------------------------------------------------------------------------------
 # closed-form moments: balls, caps and lenses
@@ -142,7 +161,7 @@ def _lens_moments(ci: np.ndarray, a: float, cj: np.ndarray, b: float):
     ci = np.asarray(ci, dtype=float)
     cj = np.asarray(cj, dtype=float)
     delta = cj - ci
-    d = float(np.sqrt(delta @ delta))
+    d = _norm3(delta)
     if d >= a + b:
         return 0.0, np.zeros(3), np.zeros((3, 3))
     if d <= abs(a - b):
@@ -261,10 +280,11 @@ def _random_rotations(n: int, rng: np.random.Generator) -> np.ndarray:
     return R
 
 
-def _feature_matrix(p: np.ndarray) -> np.ndarray:
-    """Integrand vector ``[1, x, y, z, xx, yy, zz, xy, xz, yz]`` for each point, ``(n, 10)``."""
+def _feature_rows(p: np.ndarray) -> np.ndarray:
+    """Integrand vector ``[1, x, y, z, xx, yy, zz, xy, xz, yz]`` of each point as rows of a
+    C-contiguous ``(10, n)`` array (so that a sum over the points is numpy's pairwise sum)."""
     x, y, z = p[:, 0], p[:, 1], p[:, 2]
-    return np.column_stack((np.ones(len(p)), x, y, z, x * x, y * y, z * z, x * y, x * z, y * z))
+    return np.stack((np.ones(len(p)), x, y, z, x * x, y * y, z * z, x * y, x * z, y * z))
 
 
 def _vec_to_moments(v: np.ndarray):
@@ -323,16 +343,17 @@ def _qmc_moments(
         rots = _random_rotations(len(sampled), rng)
         for s, i in enumerate(sampled):
             n = 1 << int(logs[s])
-            p = centers[i] + radii[i] * (unit[:n] @ rots[s].T)
+            p = centers[i] + radii[i] * _rotate(unit[:n], rots[s])
             nb = neighbours[i]
             diff = p[:, None, :] - centers[nb][None, :, :]
-            inside = np.einsum("ijk,ijk->ij", diff, diff) < radii[nb] ** 2
-            k = 1.0 + inside.sum(axis=1)
-            F = _feature_matrix(p)
+            dx, dy, dz = diff[..., 0], diff[..., 1], diff[..., 2]
+            dist2 = dx * dx + dy * dy + dz * dz
+            k = 1.0 + (dist2 < radii[nb] ** 2).sum(axis=1)
+            F = _feature_rows(p)
             wa = 1.0 - 1.0 / k
             wb = (k - 1.0) * (k - 2.0) / (2.0 * k)
-            corr_a[r] += vols[i] / n * (wa @ F)
-            corr_b[r] += vols[i] / n * (wb @ F)
+            corr_a[r] += vols[i] / n * (F * wa).sum(axis=1)
+            corr_b[r] += vols[i] / n * (F * wb).sum(axis=1)
     est_a = exact_balls[None, :] - corr_a
     est_b = exact_balls[None, :] - exact_lenses[None, :] + corr_b
     if np.std(est_b[:, 0]) <= np.std(est_a[:, 0]):
@@ -1026,7 +1047,7 @@ def _agglomerate_geometry(
         for _ in range(max_attempts):
             j = int(rng.integers(i))
             u = rng.normal(size=3)
-            nu = np.linalg.norm(u)
+            nu = _norm3(u)
             if nu == 0.0:
                 continue
             p = centers[j] + u / nu * (a + radii[j]) * shrink
