@@ -60,6 +60,24 @@ for a in (p.sphere_centers, p.body_com, p.body_quat):
 print(h.hexdigest())
 """
 
+# the orientation metrics of small SDBD beds (whose bits the test above pins down)
+_ORIENTATION = """
+import json
+import sdbd
+from validation import Bed, Orientation, Region
+out = {}
+for spec in ("cube:2", "tetrapod:2", "rod:3"):
+    scene = sdbd.Scene.periodic_box(sdbd.parse_shape(spec), 60, (6.0, 6.0), seed=2)
+    bed = Bed.from_packing(sdbd.deposit(scene))
+    try:
+        o = Orientation(region=Region((-100.0, 100.0))).compute(bed)
+    except ValueError as exc:
+        out[spec] = str(exc)
+    else:
+        out[spec] = [float(o.S).hex(), float(o.S_vertical).hex()]
+print(json.dumps(out))
+"""
+
 
 def _run(code: str, core_type: str, *args: str) -> str:
     env = dict(os.environ, OPENBLAS_CORETYPE=core_type, PYTHONPATH=str(ROOT),
@@ -92,3 +110,10 @@ def test_template_mass_properties_bit_identical_across_blas_kernels(core_types):
 def test_agglomerate_bed_bit_identical_across_blas_kernels(core_types):
     a, b = (_run(_BED_HASH, ct) for ct in core_types)
     assert a == b, f"bed hashes differ between {core_types}: {a} vs {b}"
+
+
+def test_orientation_metrics_independent_of_blas_kernels(core_types):
+    a, b = (json.loads(_run(_ORIENTATION, ct)) for ct in core_types)
+    assert a == b, f"orientation metrics differ between {core_types}: {a} vs {b}"
+    assert "not applicable" in a["cube:2"] and "not applicable" in a["tetrapod:2"]
+    assert isinstance(a["rod:3"], list)

@@ -16,7 +16,14 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["Bed"]
+__all__ = ["Bed", "AXIS_DEGENERACY_RTOL"]
+
+#: Relative gap ``(λ1 - λ2) / λ1`` of the two largest principal second moments of a body's
+#: sphere centres at or below which the body has no unique long axis (cubes, tetrapods,
+#: hexapods, flat bodies): :meth:`Bed.body_axis` is then NaN rather than an eigenvector that
+#: the eigensolver picks arbitrarily, and differently with each BLAS/LAPACK build.  Round-off
+#: of a rotated isotropic body gives gaps of order 1e-15.
+AXIS_DEGENERACY_RTOL = 1e-9
 
 
 def _ro(a):
@@ -452,7 +459,10 @@ class Bed:
         Order of preference: the ``body_axis`` given to the constructor; ``body_quat``
         applied to ``body_frame_axis`` (3,) when that is given; otherwise the principal axis
         of largest extent of the body's sphere centres (eigenvector of the largest eigenvalue
-        of the r³-weighted second-moment tensor about their mean; NaN for single spheres).
+        of the r³-weighted second-moment tensor about their mean).  That axis is NaN for
+        single spheres and for bodies without a unique long axis: the two largest
+        eigenvalues equal within the relative tolerance :data:`AXIS_DEGENERACY_RTOL`
+        (isotropic shapes such as cubes and tetrapods, and flat ones).  Its sign is arbitrary.
         """
         if self._bax is not None:
             return self._bax
@@ -460,7 +470,7 @@ class Bed:
             if self._bq is None:
                 raise ValueError("body_frame_axis needs body_quat in the bed")
             v = np.asarray(body_frame_axis, dtype=np.float64).reshape(3)
-            v = v / np.linalg.norm(v)
+            v = v / np.sqrt(np.sum(v * v))
             q = self._bq / np.linalg.norm(self._bq, axis=1, keepdims=True)
             return _ro(_quat_rotate(q, np.broadcast_to(v, (self._N, 3))))
         c = self.unwrapped_centers()
@@ -475,9 +485,10 @@ class Bed:
                 T[:, a, b] = np.bincount(self._b, weights=w * d[:, a] * d[:, b],
                                          minlength=self._N) / W
                 T[:, b, a] = T[:, a, b]
-        _, vec = np.linalg.eigh(T)
+        lam, vec = np.linalg.eigh(T)  # eigenvalues ascending
         ax = vec[:, :, 2]
-        ax[self.spheres_per_body < 2] = np.nan
+        no_long_axis = lam[:, 2] - lam[:, 1] <= AXIS_DEGENERACY_RTOL * np.abs(lam[:, 2])
+        ax[no_long_axis | (self.spheres_per_body < 2)] = np.nan
         return _ro(ax)
 
     def __repr__(self):

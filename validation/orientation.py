@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from ._base import Analysis, check_positive, result
+from .bed import AXIS_DEGENERACY_RTOL
 from .lib.stats import jackknife
 
 __all__ = ["Orientation"]
@@ -12,7 +13,9 @@ __all__ = ["Orientation"]
 
 def _nematic(u):
     """Largest eigenvalue and eigenvector of ``Q = 3/2 <u⊗u> - I/2`` for unit vectors (K, 3)."""
-    Q = 1.5 * (u.T @ u) / u.shape[0] - 0.5 * np.eye(3)
+    # <u⊗u> as numpy sums, not a BLAS product (whose rounding depends on the CPU's kernel)
+    uu = np.array([[np.sum(u[:, a] * u[:, b]) for b in range(3)] for a in range(3)])
+    Q = 1.5 * uu / u.shape[0] - 0.5 * np.eye(3)
     w, v = np.linalg.eigh(Q)
     return float(w[-1]), v[:, -1]
 
@@ -40,7 +43,10 @@ class Orientation(Analysis):
     ``<P2(cos θ)>`` with θ the angle to the vertical (1: all vertical, -1/2: all horizontal,
     0: isotropic). ``cos_theta_pdf`` is the probability density of ``|cos θ|`` on ``[0, 1]``
     (uniform = 1 when isotropic); ``theta_pdf`` that of θ in degrees on ``[0, 90]``.
-    Single-sphere bodies are ignored.
+    Single-sphere bodies are ignored, and so are bodies without a unique long axis when the
+    axes are the principal axes of the sphere centres (see
+    :data:`validation.bed.AXIS_DEGENERACY_RTOL`): for a bed of cubes or tetrapods the
+    orientation is not applicable and :meth:`compute` raises ``ValueError`` saying so.
     """
 
     def __init__(self, margin=3.0, region=None, diameter=None, body_frame_axis=None, bins=18,
@@ -62,11 +68,20 @@ class Orientation(Analysis):
         bed, d, region = self._setup(bed)
         ax = np.asarray(bed.body_axis(self.body_frame_axis))
         com = bed.body_com
-        use = region.contains(com, bed) & np.all(np.isfinite(ax), axis=1)
+        bulk = region.contains(com, bed)
         if self.body_frame_axis is None and not bed.has_body_axis:
-            use &= bed.spheres_per_body > 1
+            bulk &= bed.spheres_per_body > 1
+        has_axis = np.all(np.isfinite(ax), axis=1)
+        use = bulk & has_axis
+        n_without = int(np.count_nonzero(bulk & ~has_axis))
         u = ax[use]
         n = u.shape[0]
+        if n == 0 and n_without:
+            raise ValueError(
+                f"no elongated body in the bulk region: orientation is not applicable, none of "
+                f"the {n_without} bulk bodies has a unique long axis (the two largest principal "
+                f"second moments of its sphere centres agree within a relative "
+                f"{AXIS_DEGENERACY_RTOL:g}); give body_frame_axis to measure a chosen body axis")
         if n == 0:
             raise ValueError("no elongated body in the bulk region: orientation is undefined")
         edges = region.z_blocks(self.block_height * d)
@@ -84,7 +99,7 @@ class Orientation(Analysis):
         self._r = dict(region=region, diameter=d, S=S, S_err=S_err, director=director,
                        S_vertical=Sv, S_vertical_err=Sv_err, cos_theta_edges=ce,
                        cos_theta_pdf=cpdf, theta_edges=te, theta_pdf=tpdf, n_bodies=n,
-                       axes=u)
+                       n_bodies_without_axis=n_without, axes=u)
         return self
 
     S = result("S", "Nematic order parameter of the bulk bodies.")
@@ -97,4 +112,6 @@ class Orientation(Analysis):
     theta_edges = result("theta_edges", "(B+1,) edges in degrees on [0, 90].")
     theta_pdf = result("theta_pdf", "(B,) density of θ (1/degree).")
     n_bodies = result("n_bodies", "Number of bulk elongated bodies used.")
+    n_bodies_without_axis = result("n_bodies_without_axis",
+                                   "Number of bulk bodies left out for want of a unique long axis.")
     axes = result("axes", "(K, 3) unit axes of the bodies used.")
