@@ -25,6 +25,7 @@ import dataclasses
 import json
 import math
 import os
+import shutil
 import tempfile
 import time
 from dataclasses import dataclass, field
@@ -427,17 +428,22 @@ class Engine(abc.ABC):
 
     def deposit(self, scene, workdir: str | os.PathLike | None = None, settings: DEMSettings | None = None,
                 timeout: float | None = None, progress: ProgressCallback | None = None):
-        """export + run + read.  Without ``workdir`` a fresh temporary directory is used (and
-        kept: its path is in ``packing.meta['workdir']``)."""
+        """export + run + read.  Without ``workdir`` the run happens in a fresh temporary
+        directory, removed once the bed is read (kept when the run fails, for its log); with
+        ``workdir`` the deck, log and output stay there and ``packing.meta['workdir']`` names it."""
         settings = settings or DEMSettings()
         timeout = check_timeout(timeout)  # refused before the export, not after it
-        wd = Path(workdir) if workdir is not None else Path(tempfile.mkdtemp(prefix=f"sdbd-{self.name}-"))
+        temporary = workdir is None
+        wd = Path(tempfile.mkdtemp(prefix=f"sdbd-{self.name}-")) if temporary else Path(workdir)
         wd.mkdir(parents=True, exist_ok=True)
         t0 = time.perf_counter()
         self.export(scene, wd, settings)
         self.run(scene, wd, settings, timeout=timeout, progress=progress)
         packing = self.read(wd, scene)
-        packing.meta.setdefault("workdir", str(wd))
+        if temporary:
+            shutil.rmtree(wd, ignore_errors=True)
+        else:
+            packing.meta.setdefault("workdir", str(wd))
         packing.meta.setdefault("deposit_wall_time", time.perf_counter() - t0)
         return packing
 

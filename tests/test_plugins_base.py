@@ -72,6 +72,14 @@ def test_a_plugin_engine_is_found_through_entry_points(monkeypatch, tmp_path):
     assert bed.engine == "dummy" and bed.meta["workdir"] == str(tmp_path)
 
 
+def test_deposit_without_workdir_removes_its_temporary_directory(monkeypatch, tmp_path):
+    # the run directory is made by tempfile.mkdtemp under TMPDIR: nothing of it is left behind
+    monkeypatch.setattr(base.tempfile, "tempdir", str(tmp_path))
+    bed = _DummyEngine().deposit(_scene())
+    assert bed.engine == "dummy" and "workdir" not in bed.meta
+    assert list(tmp_path.iterdir()) == []
+
+
 # ---------------------------------------------------------------------------- settings
 def test_unstable_time_step_fraction_is_refused_with_numbers():
     with pytest.raises(UnstableSettingsError, match=r"0\.5.*stability limit 0\.3"):
