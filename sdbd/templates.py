@@ -255,11 +255,17 @@ def _sobol_unit(n_log2: int, rng: np.random.Generator) -> np.ndarray:
 
 def _cube_to_ball(u: np.ndarray) -> np.ndarray:
     """Measure-preserving map of ``[0,1)^3`` onto the unit ball (uniform in, uniform out)."""
-    r = np.cbrt(u[:, 0])
+    # libm's cbrt/cos/sin one element at a time: numpy's own SIMD versions of these functions
+    # (AVX-512) round differently from the scalar ones, which would make the template depend
+    # on the CPU (and sqrt is correctly rounded everywhere)
+    def libm(f, x):
+        return np.fromiter(map(f, x.tolist()), dtype=float, count=len(x))
+
+    r = libm(math.cbrt, u[:, 0])
     cos_t = 1.0 - 2.0 * u[:, 1]
     sin_t = np.sqrt(np.clip(1.0 - cos_t * cos_t, 0.0, None))
     phi = 2.0 * math.pi * u[:, 2]
-    return np.column_stack((r * sin_t * np.cos(phi), r * sin_t * np.sin(phi), r * cos_t))
+    return np.column_stack((r * sin_t * libm(math.cos, phi), r * sin_t * libm(math.sin, phi), r * cos_t))
 
 
 def _random_rotations(n: int, rng: np.random.Generator) -> np.ndarray:

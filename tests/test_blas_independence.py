@@ -117,3 +117,21 @@ def test_orientation_metrics_independent_of_blas_kernels(core_types):
     assert a == b, f"orientation metrics differ between {core_types}: {a} vs {b}"
     assert "not applicable" in a["cube:2"] and "not applicable" in a["tetrapod:2"]
     assert isinstance(a["rod:3"], list)
+
+
+def test_template_does_not_use_numpys_simd_transcendentals(monkeypatch):
+    """numpy's AVX-512 sin/cos/cbrt round differently from libm.  A machine without AVX-512
+    cannot show that, so numpy's functions are perturbed (by a relative 1e-6, enough for
+    any use to show in the bits) and the template must not change."""
+    import numpy as np
+
+    from sdbd.templates import parse_shape
+
+    def bits(t):
+        return [np.asarray(a, dtype=float).tobytes() for a in (t.centers, t.inertia, t.volume)]
+
+    ref = bits(parse_shape("agglomerate:20:3"))
+    for name in ("sin", "cos", "cbrt"):
+        f = getattr(np, name)
+        monkeypatch.setattr(np, name, lambda x, *a, _f=f, **k: _f(x, *a, **k) * (1.0 + 1e-6))
+    assert bits(parse_shape("agglomerate:20:3")) == ref
