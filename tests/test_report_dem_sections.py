@@ -94,6 +94,6 @@ def test_full_suite_has_seed_repeats_fall_series_and_yade_sweep():
 
 def test_quick_suite_dem_tasks_record_seed_and_protocol():
     for t in get_suite("quick"):
-        if t["engine"] in ("liggghts", "yade"):
+        if t["engine"] in ("liggghts", "yade") and t["group"] != "drop":   # drop tests settle nothing
             assert t["params"]["seed"] == t["scene"]["seed"]
             assert t["params"]["protocol"] in ("top", "batch", "rain")
