@@ -292,8 +292,8 @@ def cmd_deposit(args: argparse.Namespace) -> int:
             import plugins
         except ImportError as exc:  # pragma: no cover - plugins ship with sdbd
             raise CLIError(f"--engine {args.engine} needs the plugins package: {exc}") from None
-        settings = plugins.DEMSettings(dt_fraction=args.dt_fraction, insertion=args.insertion,
-                                       entry_gap=args.entry_gap)
+        given = {"entry_gap": args.entry_gap} if args.entry_gap is not None else {}
+        settings = plugins.DEMSettings(dt_fraction=args.dt_fraction, insertion=args.insertion, **given)
 
         def report(p):
             if not args.quiet:
@@ -378,8 +378,9 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--insertion", choices=("top", "batch", "rain"), default="top",
                    help="DEM engines: insertion mode (top: rounds entering --entry-gap body extents above "
                         "the measured bed top; batch: 10-extent clouds above it; rain: a constant rate)")
-    d.add_argument("--entry-gap", type=float, default=1.0,
-                   help="DEM engines, insertion top: gap between the bed top and the entering round, in body extents")
+    d.add_argument("--entry-gap", type=float, default=None,
+                   help="DEM engines, insertion top: gap between the bed top and the entering round, in body extents "
+                        "(default: DEMSettings.entry_gap)")
     d.add_argument("--quiet", action="store_true", help="no progress bar")
     d.add_argument("--json", action="store_true", help="print the summary as JSON")
     d.set_defaults(func=cmd_deposit)
