@@ -447,6 +447,10 @@ class Engine(abc.ABC):
         packing.meta.setdefault("deposit_wall_time", time.perf_counter() - t0)
         return packing
 
+    #: whether :meth:`export` and :meth:`run` take ``start`` (bodies at given poses, see
+    #: :func:`plugins.relax.relax`)
+    supports_start: bool = False
+
     def __repr__(self) -> str:
         return f"<{type(self).__name__} {self.name!r}>"
 

@@ -38,10 +38,16 @@ __all__ = [
     "tension_free_restitution",
     "engine_restitution",
     "Species",
+    "StartState",
+    "MAX_START_SPECIES",
     "species_plan",
     "mass_properties",
     "InsertionPlan",
     "insertion_plan",
+    "start_plan",
+    "START_FILE",
+    "load_start",
+    "check_placement",
     "time_step",
     "overlap_sample_steps",
     "settle_speed",
@@ -218,8 +224,137 @@ def _sample_scales(size, n: int, rng: np.random.Generator) -> np.ndarray:
     return np.exp(size.sigma * z)
 
 
-def species_plan(scene, settings: DEMSettings | None = None):
-    """Species of a DEM run and the species of every body, in insertion order.
+#: the start state of a run from given poses, in its work directory
+START_FILE = "start.npz"
+#: most distinct body kinds (template and scale) a run from a given state may have: each is a
+#: template (and a LIGGGHTS atom type) of its own
+MAX_START_SPECIES = 16
+
+
+@dataclass(frozen=True)
+class StartState:
+    """Bodies at given poses, at rest: the start of a relaxation (see :mod:`plugins.relax`).
+
+    ``species`` are the distinct (component, scale) pairs of the bodies, in order of first
+    appearance; ``body_species`` (N,) the species of each body; ``com`` (N, 3) the centres of
+    mass (scene units) and ``quat`` (N, 4) the orientations ``(w, x, y, z)``, body frame to world,
+    in the packing's body order, which the relaxed packing keeps.
+    """
+
+    species: tuple
+    body_species: np.ndarray = field(repr=False)
+    com: np.ndarray = field(repr=False)
+    quat: np.ndarray = field(repr=False)
+
+    @classmethod
+    def from_packing(cls, packing, scene) -> "StartState":
+        """The start state of ``packing`` (its bodies' components must be ``scene``'s).
+
+        Raises
+        ------
+        EngineError
+            a body whose template is not the scene's component, or more than
+            :data:`MAX_START_SPECIES` distinct body sizes.
+        """
+        n = packing.n_bodies
+        if n < 1:
+            raise EngineError("the packing has no bodies: nothing to relax")
+        comp = np.asarray(packing.body_template, dtype=np.int64)
+        if comp.max() >= len(scene.components):
+            raise EngineError(f"the packing's bodies use template {int(comp.max())}, its scene has "
+                              f"{len(scene.components)} components")
+        scale = np.asarray(packing.body_scale, dtype=float)
+        keys, first, inverse = np.unique(np.column_stack([comp, scale]), axis=0, return_index=True,
+                                         return_inverse=True)
+        if len(keys) > MAX_START_SPECIES:
+            raise EngineError(f"the packing has {len(keys)} distinct body sizes; a DEM run from a given state "
+                              f"supports at most {MAX_START_SPECIES} (one template per size): relax beds of "
+                              "fixed-size components")
+        order = np.argsort(first, kind="stable")          # species in order of first appearance
+        rank = np.empty_like(order)
+        rank[order] = np.arange(len(order))
+        body_species = rank[np.asarray(inverse).reshape(-1)]
+        counts = np.bincount(body_species, minlength=len(order))
+        species = tuple(Species(k, int(keys[j, 0]), float(keys[j, 1]), int(counts[k]),
+                                scene.components[int(keys[j, 0])].template) for k, j in enumerate(order))
+        com = np.array(packing.body_com, dtype=float)
+        quat = np.array(packing.body_quat, dtype=float)
+        return cls(species, body_species.astype(np.int64), com, quat)
+
+    def save(self, path) -> None:
+        """Write the state into ``path`` (``.npz``), for the reader of the run."""
+        from sdbd.io.atomic import atomic_open
+
+        with atomic_open(path, "wb") as fh:
+            np.savez(fh, body_species=self.body_species, com=self.com, quat=self.quat,
+                     species_component=np.array([sp.component for sp in self.species], dtype=np.int64),
+                     species_scale=np.array([sp.scale for sp in self.species], dtype=float))
+
+    @classmethod
+    def load(cls, path, scene) -> "StartState":
+        """The state :meth:`save` wrote, its templates taken from ``scene``'s components."""
+        with np.load(path) as d:
+            bs = np.asarray(d["body_species"], dtype=np.int64)
+            counts = np.bincount(bs, minlength=len(d["species_scale"]))
+            species = tuple(Species(k, int(c), float(sc), int(counts[k]), scene.components[int(c)].template)
+                            for k, (c, sc) in enumerate(zip(d["species_component"], d["species_scale"])))
+            return cls(species, bs, np.array(d["com"]), np.array(d["quat"]))
+
+    def sphere_centers(self) -> np.ndarray:
+        """(M, 3) sphere centres of every body in body order (scene units), from the poses."""
+        out = []
+        for k, s in enumerate(self.body_species):
+            sp = self.species[s]
+            out.append(self.com[k] + sp.centers() @ quat_to_matrix(self.quat[k]).T)
+        return np.concatenate(out) if out else np.zeros((0, 3))
+
+
+def load_start(workdir, scene, info: dict) -> StartState | None:
+    """The start state a run directory was written with (``info`` is its ``deck.json``), or None."""
+    if not info.get("start"):
+        return None
+    from pathlib import Path
+
+    path = Path(workdir) / START_FILE
+    if not path.exists():
+        raise EngineError(f"{workdir}: the run starts from given poses but {START_FILE} is missing")
+    return StartState.load(path, scene)
+
+
+#: largest distance (scene units) between a placed sphere and its given position
+START_PLACEMENT_TOL = 1e-5
+
+
+def check_placement(start: StartState, placed, engine: str) -> dict:
+    """Compare the bodies an engine placed (``placed``, a Packing read from its first frame) with
+    the given poses: the largest sphere offset (minimum image on periodic axes), scene units.
+
+    Raises
+    ------
+    EngineError
+        an offset above :data:`START_PLACEMENT_TOL` (a body placed elsewhere, turned, or out of
+        order).
+    """
+    ref = start.sphere_centers()
+    got = np.asarray(placed.sphere_centers, dtype=float)
+    if got.shape != ref.shape:
+        raise EngineError(f"{engine} placed {len(got)} spheres, the start state has {len(ref)}")
+    diff = got - ref
+    for ax in (0, 1):
+        if placed.periodic[ax]:
+            diff[:, ax] -= placed.box[ax] * np.round(diff[:, ax] / placed.box[ax])
+    dist = np.sqrt(np.sum(diff * diff, axis=1))
+    worst = int(np.argmax(dist)) if len(dist) else 0
+    err = float(dist[worst]) if len(dist) else 0.0
+    if err > START_PLACEMENT_TOL:
+        raise EngineError(f"{engine} placed sphere {worst} (body {int(np.asarray(placed.sphere_body)[worst])}) "
+                          f"{err:.3e} away from its given position (bound {START_PLACEMENT_TOL:g} scene units)")
+    return {"max_sphere_offset": err, "bound": START_PLACEMENT_TOL, "units": "scene length units"}
+
+
+def species_plan(scene, settings: DEMSettings | None = None, start: StartState | None = None):
+    """Species of a DEM run and the species of every body, in insertion order (those of
+    ``start`` when the run starts from given poses).
 
     Returns
     -------
@@ -231,6 +366,8 @@ def species_plan(scene, settings: DEMSettings | None = None):
         How size distributions were discretised (recorded in the metadata).
     """
     settings = settings or DEMSettings()
+    if start is not None:
+        return list(start.species), start.body_species, {"components": [], "start": "species of the given bodies"}
     if scene.count < 1:
         raise EngineError("the scene has no bodies (count = 0): nothing to settle")
     seed = settings.engine_seed(scene)
@@ -322,7 +459,12 @@ class InsertionPlan:
         return asdict(self)
 
 
-def insertion_plan(scene, settings: DEMSettings, species: list[Species]) -> InsertionPlan:
+def insertion_plan(scene, settings: DEMSettings, species: list[Species],
+                   start: StartState | None = None) -> InsertionPlan:
+    """Where and how bodies enter (``settings.insertion``), or, with ``start``, the plan of a run
+    from given poses (:func:`start_plan`)."""
+    if start is not None:
+        return start_plan(scene, settings, species, start)
     L = scene.length_unit
     rho = scene.material.density
     walls = _supported_walls(scene)
@@ -400,6 +542,46 @@ def insertion_plan(scene, settings: DEMSettings, species: list[Species]) -> Inse
     return InsertionPlan(settings.insertion, tuple(lo), tuple(hi), cyl, base_top, z_lo, z_hi, region, bed,
                          domain_top, rain_rate, rain_interval, fall, v_imp, energy, ke_ref, mean_mass, ref_size,
                          [list(w) for w in walls], **rounds)
+
+
+def start_plan(scene, settings: DEMSettings, species: list[Species], start: StartState) -> InsertionPlan:
+    """The plan of a run from the bodies of ``start``, at rest, gravity on (mode ``"start"``).
+
+    Nothing enters: the "region" is the bed's bounding box.  The domain reaches ten body extents
+    above the highest body; the energy bound is the potential energy of every body above the
+    floor (all that gravity can release); the time step must resolve a contact after a fall of
+    one body extent (bodies of a stable bed are in contact already; one that is not falls at
+    most about that far before it meets a neighbour).
+    """
+    L = scene.length_unit
+    rho = scene.material.density
+    walls = _supported_walls(scene)
+    rb = max(sp.bounding_radius for sp in species)
+    fixed_top = float(np.max(scene.fixed_centers[:, 2] + scene.fixed_radii)) if len(scene.fixed_radii) else 0.0
+    if scene.container == "cylinder":
+        fixed_top = 0.0
+    floors = [coord for ax, coord, sign in walls if ax == 2 and sign > 0]
+    base_top = max([fixed_top] + floors)
+    com = start.com
+    z_lo, z_hi = float(com[:, 2].min()), float(com[:, 2].max())
+    lo = (float(com[:, 0].min()), float(com[:, 1].min()))
+    hi = (float(com[:, 0].max()), float(com[:, 1].max()))
+    region = (lo[0] - rb, hi[0] + rb, lo[1] - rb, hi[1] + rb, z_lo - rb, z_hi + rb)
+    extent = 2.0 * rb
+    domain_top = z_hi + rb + 10.0 * extent
+    v_imp = math.sqrt(2.0 * GRAVITY * extent * L)
+    masses = np.array([rho * sp.volume * L**3 for sp in species])
+    body_mass = masses[start.body_species]
+    counts = np.array([sp.count for sp in species], dtype=float)
+    mean_mass = float(body_mass.mean())
+    energy = float(np.sum(body_mass * GRAVITY * (com[:, 2] - base_top + rb) * L))
+    total_vol = float((counts * np.array([sp.volume for sp in species])).sum())
+    ref_size = float((6.0 / math.pi * total_vol / counts.sum()) ** (1.0 / 3.0)) * L
+    ke_ref = float(counts.sum() * mean_mass * GRAVITY * ref_size)
+    cyl = tuple(scene.cylinder) if scene.container == "cylinder" else None
+    return InsertionPlan("start", lo, hi, cyl, base_top, z_lo, z_hi, region, z_hi + rb, domain_top, None, None,
+                         extent, v_imp, energy, ke_ref, mean_mass, ref_size, [list(w) for w in walls],
+                         extent=extent)
 
 
 def _fall_time(height_si: float, v0: float) -> float:

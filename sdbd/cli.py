@@ -1,8 +1,9 @@
-"""Command line: ``sdbd deposit``, ``sdbd info``, ``sdbd demo``.
+"""Command line: ``sdbd deposit``, ``sdbd relax``, ``sdbd info``, ``sdbd demo``.
 
 ``sdbd deposit`` builds one :class:`~sdbd.Scene` from its options and runs it with the engine
 named by ``--engine`` (``sdbd`` itself, or a DEM plugin such as ``liggghts`` or ``yade``); every
-engine writes the same ``.npz`` format.
+engine writes the same ``.npz`` format.  ``sdbd relax`` starts a LIGGGHTS or YADE run from a
+bed's exact poses at rest and writes the settled bed in that format (:mod:`plugins.relax`).
 """
 from __future__ import annotations
 
@@ -319,6 +320,54 @@ def cmd_deposit(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_relax(args: argparse.Namespace) -> int:
+    out = Path(args.out)
+    if out.suffix != ".npz":
+        raise CLIError(f"--out must end in .npz, got {out.name!r}")
+    src = Path(args.bed)
+    if not src.exists():
+        raise CLIError(f"{src} does not exist")
+    _check_outputs([args.out], args.force)
+    if src.resolve() == out.resolve():
+        raise CLIError(f"--out {out} is the input bed: write the relaxed bed to another file")
+    try:
+        import plugins
+        from plugins.relax import relax, relax_scene
+    except ImportError as exc:  # pragma: no cover - plugins ship with sdbd
+        raise CLIError(f"relax needs the plugins package: {exc}") from None
+    bed = Packing.load(src)
+    relax_scene(bed, args.friction, args.rolling_friction)   # refuses a bed without a scene, a bad μ, now
+    given = {"max_time": args.max_time} if args.max_time is not None else {}
+    settings = plugins.DEMSettings(dt_fraction=args.dt_fraction, **given)
+
+    def report(p):
+        if not args.quiet:
+            print(f"\rstep {p.step}  t = {p.time:.3f} s  KE/(Nmgd) = {p.ke_ratio:.3g}", end="", file=sys.stderr,
+                  flush=True)
+
+    t0 = time.perf_counter()
+    relaxed = relax(bed, args.engine, friction=args.friction, rolling_friction=args.rolling_friction,
+                    settings=settings, workdir=args.workdir, timeout=args.timeout, progress=report)
+    wall = time.perf_counter() - t0
+    if not args.quiet:
+        print(file=sys.stderr)
+    relaxed.save(out, compress=args.compress)
+    s = summary(relaxed, wall)
+    s["relax"] = relaxed.meta["relax"]
+    if args.json:
+        print(json.dumps(s))
+        return 0
+    _print_summary(s)
+    r = s["relax"]
+    print(f"friction          {r['friction']:g}   rolling friction {r['rolling_friction']:g}")
+    print(f"start offset      {r['start']['max_sphere_offset']:.2e} (largest distance of a placed sphere from its "
+          f"given position)")
+    print(f"displacement      mean {r['displacement_mean']:.4f} d, largest {r['displacement_max']:.4f} d, "
+          f"{100 * r['moved_fraction']:.1f} % of the bodies moved more than {r['moved_threshold']:g} d")
+    print(f"wrote             {out}")
+    return 0
+
+
 def cmd_info(args: argparse.Namespace) -> int:
     packing = Packing.load(args.file)
     s = summary(packing)
@@ -384,6 +433,27 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--quiet", action="store_true", help="no progress bar")
     d.add_argument("--json", action="store_true", help="print the summary as JSON")
     d.set_defaults(func=cmd_deposit)
+    r = sub.add_parser("relax", help="settle a bed in a DEM engine, starting from its exact poses at rest")
+    r.add_argument("bed", help="input bed (.npz, e.g. from sdbd deposit)")
+    r.add_argument("--engine", choices=("liggghts", "yade"), required=True, help="DEM engine")
+    r.add_argument("--out", required=True, help="output .npz (same format, same bodies in the same order)")
+    r.add_argument("--friction", type=_finite_float, default=None,
+                   help="Coulomb friction coefficient of the run (default: the bed's recorded material)")
+    r.add_argument("--rolling-friction", type=_finite_float, default=None,
+                   help="rolling friction coefficient of the run (default: the bed's recorded material)")
+    r.add_argument("--dt-fraction", type=_finite_float, default=0.1,
+                   help="time step as a fraction of the Rayleigh time")
+    r.add_argument("--max-time", type=_positive_float, default=None,
+                   help="simulated time limit, s (default: DEMSettings.max_time); a bed not settled by then is "
+                        "an error")
+    r.add_argument("--timeout", type=_positive_float,
+                   help="wall-time limit in s (> 0; default: none); the run is killed when it is exceeded")
+    r.add_argument("--workdir", help="run directory (deck, log and start state are kept there)")
+    r.add_argument("--force", action="store_true", help="replace an existing output file (default: refuse)")
+    r.add_argument("--compress", action="store_true", help="deflate the .npz")
+    r.add_argument("--quiet", action="store_true", help="no progress line")
+    r.add_argument("--json", action="store_true", help="print the summary as JSON")
+    r.set_defaults(func=cmd_relax)
     i = sub.add_parser("info", help="summarise a packing file")
     i.add_argument("file")
     i.add_argument("--json", action="store_true")

@@ -96,4 +96,17 @@ def test_quick_suite_dem_tasks_record_seed_and_protocol():
     for t in get_suite("quick"):
         if t["engine"] in ("liggghts", "yade") and t["group"] != "drop":   # drop tests settle nothing
             assert t["params"]["seed"] == t["scene"]["seed"]
-            assert t["params"]["protocol"] in ("top", "batch", "rain")
+            # a relaxation enters nothing: it starts from the SDBD bed's poses
+            assert t["params"]["protocol"] == ("start" if t["group"] == "relax" else t["params"]["protocol"])
+            assert t["params"]["protocol"] in ("top", "batch", "rain", "start")
+
+
+def test_relax_tasks_follow_the_summary_contract():
+    full = [t for t in get_suite("full") if t["group"] == "relax"]
+    assert {t["scene_name"] for t in full} >= {"sphere-mono", "rod-3", "spiky-2"}
+    assert {t["engine"] for t in full} == {"liggghts", "yade"}
+    assert {t["params"]["friction"] for t in full} >= {0.5, 1.0} and max(t["params"]["friction"] for t in full) >= 5
+    assert {t["params"]["rolling_friction"] for t in full} >= {0.0, 0.3}
+    for t in full:
+        assert t["scene"]["material"]["friction"] == t["params"]["friction"]
+        assert t["scene"]["material"]["rolling_friction"] == t["params"]["rolling_friction"]

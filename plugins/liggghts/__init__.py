@@ -33,13 +33,16 @@ class LiggghtsEngine(Engine):
     def version(cls) -> str:
         return liggghts_version()
 
-    def export(self, scene, workdir, settings: DEMSettings | None = None) -> Path:
-        return write_deck(scene, workdir, settings or DEMSettings())
+    supports_start = True
 
-    def run(self, scene, workdir, settings: DEMSettings | None = None, timeout=None, progress=None) -> RunResult:
+    def export(self, scene, workdir, settings: DEMSettings | None = None, start=None) -> Path:
+        return write_deck(scene, workdir, settings or DEMSettings(), start)
+
+    def run(self, scene, workdir, settings: DEMSettings | None = None, timeout=None, progress=None,
+            start=None) -> RunResult:
         wd = Path(workdir)
-        if not (wd / "deck.in").exists() or settings is not None:
-            self.export(scene, wd, settings)
+        if not (wd / "deck.in").exists() or settings is not None or start is not None:
+            self.export(scene, wd, settings, start)
         return run_deck(wd, timeout=timeout, progress=progress)
 
     def read(self, workdir, scene):

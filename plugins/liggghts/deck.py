@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from ..base import DEMSettings, EngineError
-from ..dem import (GRAVITY, ROUND_MODES, end_criterion, engine_restitution, entry_rounds, insertion_plan,
+from ..dem import (GRAVITY, ROUND_MODES, START_FILE, end_criterion, engine_restitution, entry_rounds, insertion_plan,
                    mass_properties, overlap_sample_steps, settle_speed, species_plan, time_step)
 
 __all__ = ["build_deck", "write_deck", "DUMP_FILE", "DECK_FILE", "INFO_FILE", "next_prime"]
@@ -40,6 +40,10 @@ __all__ = ["build_deck", "write_deck", "DUMP_FILE", "DECK_FILE", "INFO_FILE", "n
 DECK_FILE = "deck.in"
 INFO_FILE = "deck.json"
 DUMP_FILE = "final.dump"
+#: the bodies as placed, at step 1 of a run from given poses
+START_DUMP_FILE = "start.dump"
+#: half width (scene units) of the region each given body's centre of mass is inserted in
+START_REGION_HALF_WIDTH = 1e-7
 
 #: LIGGGHTS refuses Young's moduli below this in SI units unless ``soft_particles yes``.
 SOFT_LIMIT = 5.0e6
@@ -122,6 +126,38 @@ def _rounds(add, scene, plan, species, body_species, seed: int, v0: float, dt: f
             "round_log": "SDBD_ROUND k z_top n_atoms z_min_centre vz_cm (SI)"}
 
 
+def _start_lines(add, start, species, scene, seed: int) -> None:
+    """Deck lines placing the bodies of ``start`` at their poses, at rest.
+
+    LIGGGHTS inserts multisphere bodies only through insertion fixes, so every body gets one:
+    ``insert/pack`` of one body of its species' template, ``orientation constant`` (the body's
+    quaternion, ``w x y z``: the template's spheres are turned by it about the centre of mass)
+    in a block of half width :data:`START_REGION_HALF_WIDTH` around its centre of mass (kept
+    inside the box on periodic axes), no overlap check (the bodies of a stable bed touch).  All
+    of them insert at the first step, in body order; the reader checks the placed spheres
+    against the given poses (``start.dump``).
+    """
+    L = scene.length_unit
+    h = START_REGION_HALF_WIDTH
+    s3 = next_prime(30011 + seed % 100000)
+    add(f"# {len(start.body_species)} bodies at given poses (one insertion fix each), at rest")
+    for k, (sp_i, c, q) in enumerate(zip(start.body_species, start.com, start.quat)):
+        sp = species[int(sp_i)]
+        tid = sp.index + 1
+        grp = "mobile_spheres" if sp.is_sphere else "all"
+        lo = np.array(c, dtype=float) - h
+        for ax in (0, 1):
+            if scene.periodic[ax]:
+                lo[ax] = min(max(lo[ax], 0.0), scene.base[ax] - 2 * h)
+        hi = lo + 2 * h
+        qn = np.asarray(q, dtype=float) / math.sqrt(float(np.dot(q, q)))
+        add(f"region start_{k} block {_g(lo[0] * L)} {_g(hi[0] * L)} {_g(lo[1] * L)} {_g(hi[1] * L)} "
+            f"{_g(lo[2] * L)} {_g(hi[2] * L)} units box volume_limit 1e-40")
+        add(f"fix start_{k} {grp} insert/pack seed {s3} distributiontemplate dist_{tid} vel constant 0.0 0.0 0.0 "
+            f"orientation constant {' '.join(_g(v) for v in qn)} overlapcheck no all_in no insert_every once "
+            f"region start_{k} particles_in_region 1 ntry_mc 1001")
+
+
 def preamble_lines(periodic) -> list[str]:
     """SI units, sphere atoms, one serial process; x/y boundaries periodic where ``periodic`` says."""
     return ["atom_style sphere", "atom_modify map array", "units si",
@@ -188,8 +224,13 @@ def wall_line(k: int, model: str, axis: int, coord_si: float) -> str:
             f"{CONTACT_KEYWORDS}")
 
 
-def build_deck(scene, settings: DEMSettings | None = None) -> tuple[str, dict]:
-    """The deck text and a JSON-serialisable description of everything derived for it."""
+def build_deck(scene, settings: DEMSettings | None = None, start=None) -> tuple[str, dict]:
+    """The deck text and a JSON-serialisable description of everything derived for it.
+
+    With ``start`` (a :class:`plugins.dem.StartState`) the bodies are not poured: each is placed
+    at its given centre of mass and orientation, at rest (:func:`_start_lines`), and the run
+    settles them under gravity.
+    """
     settings = settings or DEMSettings()
     if settings.end_criterion != "ke":
         raise EngineError("LIGGGHTS runs support end_criterion='ke' only (the unbalanced-force test is YADE's)")
@@ -197,8 +238,8 @@ def build_deck(scene, settings: DEMSettings | None = None) -> tuple[str, dict]:
         raise EngineError("LIGGGHTS runs are serial here (two MPI processes inserted only part of the bodies)")
     mat = scene.material
     L = scene.length_unit
-    species, body_species, sp_info = species_plan(scene, settings)
-    plan = insertion_plan(scene, settings, species)
+    species, body_species, sp_info = species_plan(scene, settings, start)
+    plan = insertion_plan(scene, settings, species, start)
     ts = time_step(scene, settings, species, plan)
     dt = ts["dt"]
     seed = settings.engine_seed(scene)
@@ -303,11 +344,13 @@ def build_deck(scene, settings: DEMSettings | None = None) -> tuple[str, dict]:
             y0, y1 = 0.0, scene.base[1]
         shape_xy = f"block {_g(x0 * L)} {_g(x1 * L)} {_g(y0 * L)} {_g(y1 * L)}"
     reg = f"region insert_region {shape_xy} {_g(plan.region[4] * L)} {_g(plan.region[5] * L)} units box"
-    rounds = settings.insertion in ROUND_MODES
-    if not rounds:
-        add(reg)
+    rounds = start is None and settings.insertion in ROUND_MODES
     rain = {}
-    for sp in species:
+    if start is not None:
+        _start_lines(add, start, species, scene, seed)
+    elif not rounds:
+        add(reg)
+    for sp in (species if start is None else []):
         tid = sp.index + 1
         grp = "mobile_spheres" if sp.is_sphere else "all"
         s3 = next_prime(30011 + seed % 100000 + 107 * tid)
@@ -360,6 +403,12 @@ def build_deck(scene, settings: DEMSettings | None = None) -> tuple[str, dict]:
     add("thermo_modify lost ignore norm no flush yes")
     if not rounds:
         add("run 1")   # the batch/rain fixes insert at step 1 (a run without any atom crashes LIGGGHTS)
+    if start is not None:
+        cols0 = "id type id_multisphere x y z radius" if multi else "id type x y z radius"
+        fmt0 = "%d %d %d %.17g %.17g %.17g %.17g" if multi else "%d %d %.17g %.17g %.17g %.17g"
+        add(f'write_dump all custom {START_DUMP_FILE} {cols0} modify format "{fmt0}"')
+        for k in range(len(body_species)):
+            add(f"unfix start_{k}")
     round_info = {}
     if rounds:
         round_info = _rounds(add, scene, plan, species, body_species, seed, v0, dt, shape_xy)
@@ -418,6 +467,8 @@ def build_deck(scene, settings: DEMSettings | None = None) -> tuple[str, dict]:
         "insertion": plan.to_dict(),
         "rain": rain,
         "rounds": round_info,
+        "start": None if start is None else {"bodies": int(len(body_species)), "dump": START_DUMP_FILE,
+                                             "region_half_width_m": START_REGION_HALF_WIDTH * L},
         "end_criterion": end_criterion(settings, plan, dt, check_steps),
         "energy_blowup_J": e_blow,
         "mass_properties": {"mode": settings.liggghts_mass, "ntry": settings.liggghts_ntry, "species": ms_mass},
@@ -428,16 +479,19 @@ def build_deck(scene, settings: DEMSettings | None = None) -> tuple[str, dict]:
     return deck, info
 
 
-def write_deck(scene, workdir, settings: DEMSettings | None = None) -> Path:
-    """Write ``deck.in``, ``deck.json`` and ``scene.json`` into ``workdir``."""
-    deck, info = build_deck(scene, settings)
+def write_deck(scene, workdir, settings: DEMSettings | None = None, start=None) -> Path:
+    """Write ``deck.in``, ``deck.json`` and ``scene.json`` into ``workdir`` (and ``start.npz``, the
+    given poses, for a run from ``start``)."""
+    deck, info = build_deck(scene, settings, start)
     wd = Path(workdir)
     wd.mkdir(parents=True, exist_ok=True)
+    for stale in (DUMP_FILE, START_DUMP_FILE, START_FILE, "run.json"):
+        (wd / stale).unlink(missing_ok=True)
+    if start is not None:
+        start.save(wd / START_FILE)
     (wd / DECK_FILE).write_text(deck)
     (wd / INFO_FILE).write_text(json.dumps(info, indent=1))
     (wd / "scene.json").write_text(scene.to_json())
-    for stale in (DUMP_FILE, "run.json"):
-        (wd / stale).unlink(missing_ok=True)
     return wd / DECK_FILE
 
 

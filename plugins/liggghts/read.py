@@ -17,8 +17,8 @@ from pathlib import Path
 import numpy as np
 
 from ..base import DEMSettings, EngineError, RunFailed, RunResult
-from ..dem import assemble_packing, species_plan
-from .deck import DUMP_FILE, INFO_FILE
+from ..dem import assemble_packing, check_placement, load_start, species_plan
+from .deck import DUMP_FILE, INFO_FILE, START_DUMP_FILE
 
 __all__ = ["read_dump", "read_result", "DumpError"]
 
@@ -122,21 +122,8 @@ def read_dump(path, columns: list[str]) -> dict[str, np.ndarray]:
     return out
 
 
-def read_result(workdir, scene):
-    """The packing of a finished, settled LIGGGHTS run in ``workdir``."""
-    wd = Path(workdir)
-    if not (wd / INFO_FILE).exists():
-        raise EngineError(f"{wd} holds no LIGGGHTS deck (no {INFO_FILE}); export first")
-    info = json.loads((wd / INFO_FILE).read_text())
-    rr = RunResult.load(wd)
-    if rr.status != "settled":
-        raise RunFailed(f"the LIGGGHTS run in {wd} ended with status {rr.status!r} ({rr.message}); "
-                        "its bed is not read back as a result", returncode=rr.returncode, log_path=Path(rr.log_path))
-    settings = DEMSettings.from_dict(info["settings"])
-    species, _, _ = species_plan(scene, settings)
-    if [s.count for s in species] != [s["count"] for s in info["species"]]:
-        raise EngineError(f"{wd}: the deck was written for another scene (species counts differ)")
-    d = read_dump(wd / DUMP_FILE, info["dump_columns"])
+def _packing(d: dict, info: dict, scene, settings, species, meta: dict, wd: Path):
+    """The bodies of one dump frame ``d`` of the run in ``wd`` as a Packing (scene units)."""
     types = d["type"]
     fixed_type = info["fixed_type"]
     moving = types != fixed_type if fixed_type else np.ones(len(types), bool)
@@ -155,11 +142,35 @@ def read_result(workdir, scene):
         body = np.where(single, int(body.max(initial=0)) + 1 + ids, body)
     else:
         body = ids
+    return assemble_packing(scene, settings, species, d["x"][moving], d["radius"][moving], body, ids, sp_of,
+                            "liggghts", meta)
+
+
+def read_result(workdir, scene):
+    """The packing of a finished, settled LIGGGHTS run in ``workdir``.  For a run from given poses
+    the placed bodies (``start.dump``) are first checked against them
+    (:func:`plugins.dem.check_placement`; recorded as ``meta["start"]``)."""
+    wd = Path(workdir)
+    if not (wd / INFO_FILE).exists():
+        raise EngineError(f"{wd} holds no LIGGGHTS deck (no {INFO_FILE}); export first")
+    info = json.loads((wd / INFO_FILE).read_text())
+    rr = RunResult.load(wd)
+    if rr.status != "settled":
+        raise RunFailed(f"the LIGGGHTS run in {wd} ended with status {rr.status!r} ({rr.message}); "
+                        "its bed is not read back as a result", returncode=rr.returncode, log_path=Path(rr.log_path))
+    settings = DEMSettings.from_dict(info["settings"])
+    start = load_start(wd, scene, info)
+    species, _, _ = species_plan(scene, settings, start)
+    if [s.count for s in species] != [s["count"] for s in info["species"]]:
+        raise EngineError(f"{wd}: the deck was written for another scene (species counts differ)")
     meta = {
         "engine": "liggghts", "engine_version": rr.version, "units_in_engine": "SI",
         "run": rr.summary(), "deck": {k: info[k] for k in ("time_step", "end_criterion", "mass_properties",
                                                             "size_distribution", "insertion", "rain")},
         "settings": info["settings"], "workdir": str(wd),
     }
-    return assemble_packing(scene, settings, species, d["x"][moving], d["radius"][moving], body, ids, sp_of,
-                            "liggghts", meta)
+    if start is not None:
+        placed = _packing(read_dump(wd / START_DUMP_FILE, info["dump_columns"]), info, scene, settings, species,
+                          {}, wd)
+        meta["start"] = check_placement(start, placed, "LIGGGHTS")
+    return _packing(read_dump(wd / DUMP_FILE, info["dump_columns"]), info, scene, settings, species, meta, wd)

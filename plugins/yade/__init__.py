@@ -33,13 +33,16 @@ class YadeEngine(Engine):
     def version(cls) -> str:
         return yade_version()
 
-    def export(self, scene, workdir, settings: DEMSettings | None = None) -> Path:
-        return write_script(scene, workdir, settings or DEMSettings())
+    supports_start = True
 
-    def run(self, scene, workdir, settings: DEMSettings | None = None, timeout=None, progress=None) -> RunResult:
+    def export(self, scene, workdir, settings: DEMSettings | None = None, start=None) -> Path:
+        return write_script(scene, workdir, settings or DEMSettings(), start)
+
+    def run(self, scene, workdir, settings: DEMSettings | None = None, timeout=None, progress=None,
+            start=None) -> RunResult:
         wd = Path(workdir)
-        if not (wd / "script.py").exists() or settings is not None:
-            self.export(scene, wd, settings)
+        if not (wd / "script.py").exists() or settings is not None or start is not None:
+            self.export(scene, wd, settings, start)
         return run_script(wd, timeout=timeout, progress=progress)
 
     def read(self, workdir, scene):

@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 
 from ..base import DEMSettings, EngineError, RunFailed, RunResult
-from ..dem import assemble_packing, species_plan
-from .script import RESULT_FILE, SPHERES_FILE
+from ..dem import assemble_packing, check_placement, load_start, species_plan
+from .script import RESULT_FILE, SPHERES_FILE, START_SPHERES_FILE
 
 __all__ = ["read_spheres", "read_result", "ResultFileError"]
 
@@ -43,7 +43,15 @@ def read_spheres(path) -> np.ndarray:
     return a
 
 
+def _packing(a: np.ndarray, scene, settings, species, meta: dict):
+    return assemble_packing(scene, settings, species, a[:, 3:6], a[:, 6], a[:, 0].astype(np.int64),
+                            a[:, 1].astype(np.int64), a[:, 2].astype(np.int64), "yade", meta)
+
+
 def read_result(workdir, scene):
+    """The packing of a finished, settled YADE run in ``workdir``.  For a run from given poses the
+    placed bodies (``start_spheres.txt``) are first checked against them
+    (:func:`plugins.dem.check_placement`; recorded as ``meta["start"]``)."""
     wd = Path(workdir)
     if not (wd / "deck.json").exists():
         raise EngineError(f"{wd} holds no YADE script (no deck.json); export first")
@@ -53,13 +61,11 @@ def read_result(workdir, scene):
         raise RunFailed(f"the YADE run in {wd} ended with status {rr.status!r} ({rr.message}); "
                         "its bed is not read back as a result", returncode=rr.returncode, log_path=Path(rr.log_path))
     settings = DEMSettings.from_dict(info["settings"])
-    species, _, _ = species_plan(scene, settings)
+    start = load_start(wd, scene, info)
+    species, _, _ = species_plan(scene, settings, start)
     if [s.count for s in species] != [s["count"] for s in info["species"]]:
         raise EngineError(f"{wd}: the script was written for another scene (species counts differ)")
-    a = read_spheres(wd / SPHERES_FILE)
     expected = sum(s.count * s.n_spheres for s in species)
-    if len(a) != expected:
-        raise ResultFileError(f"{wd / SPHERES_FILE}: {len(a)} spheres, the scene has {expected} (truncated?)")
     res = json.loads((wd / RESULT_FILE).read_text())
     meta = {
         "engine": "yade", "engine_version": rr.version, "units_in_engine": "SI",
@@ -68,5 +74,11 @@ def read_result(workdir, scene):
         "mass_properties": res.get("mass_properties"), "pwave_dt": res.get("pwave_dt"),
         "settings": info["settings"], "workdir": str(wd),
     }
-    return assemble_packing(scene, settings, species, a[:, 3:6], a[:, 6], a[:, 0].astype(np.int64),
-                            a[:, 1].astype(np.int64), a[:, 2].astype(np.int64), "yade", meta)
+    files = ([(START_SPHERES_FILE, True)] if start is not None else []) + [(SPHERES_FILE, False)]
+    for name, first in files:
+        a = read_spheres(wd / name)
+        if len(a) != expected:
+            raise ResultFileError(f"{wd / name}: {len(a)} spheres, the scene has {expected} (truncated?)")
+        if first:
+            meta["start"] = check_placement(start, _packing(a, scene, settings, species, {}), "YADE")
+    return _packing(a, scene, settings, species, meta)

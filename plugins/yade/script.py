@@ -38,7 +38,7 @@ from pathlib import Path
 import numpy as np
 
 from ..base import DEMSettings, EngineError
-from ..dem import (GRAVITY, ROUND_MODES, end_criterion, engine_restitution, insertion_plan, mass_properties,
+from ..dem import (GRAVITY, ROUND_MODES, START_FILE, end_criterion, engine_restitution, insertion_plan, mass_properties,
                    overlap_sample_steps, rain_sequence, round_placement, settle_speed, simulated_time_limit,
                    species_plan, time_step)
 
@@ -48,6 +48,8 @@ SCRIPT_FILE = "script.py"
 PARAMS_FILE = "params.json"
 RESULT_FILE = "result.json"
 SPHERES_FILE = "spheres.txt"
+#: the bodies as placed, before the first step of a run from given poses
+START_SPHERES_FILE = "start_spheres.txt"
 
 
 _HEAD = '''\
@@ -62,6 +64,16 @@ T0 = time.time()
 RESULT = {{"status": "failed", "message": "", "history": [], "mass_properties": {{}}}}
 
 
+def write_spheres(path):
+    with open(path, "w") as f:
+        f.write("# body member species x y z r  (SI, unwrapped)\\n")
+        for k, (cid, members, sp) in enumerate(BODIES):
+            for j, mid in enumerate(members):
+                b = O.bodies[mid]
+                p = b.state.pos
+                f.write("%d %d %d %.17g %.17g %.17g %.17g\\n" % (k, j, sp, p[0], p[1], p[2], b.shape.radius))
+
+
 def finish(status, message=""):
     try:
         RESULT["pwave_dt"] = utils.PWaveTimeStep()
@@ -72,13 +84,7 @@ def finish(status, message=""):
     RESULT["steps"] = O.iter
     RESULT["time"] = O.time
     RESULT["wall_time"] = time.time() - T0
-    with open("spheres.txt", "w") as f:
-        f.write("# body member species x y z r  (SI, unwrapped)\\n")
-        for k, (cid, members, sp) in enumerate(BODIES):
-            for j, mid in enumerate(members):
-                b = O.bodies[mid]
-                p = b.state.pos
-                f.write("%d %d %d %.17g %.17g %.17g %.17g\\n" % (k, j, sp, p[0], p[1], p[2], b.shape.radius))
+    write_spheres("spheres.txt")
     with open("result.json", "w") as f:
         json.dump(RESULT, f)
     print("SDBD_" + status.upper(), message, flush=True)
@@ -100,8 +106,8 @@ _WALLS = '''
 # box-sphere Hertz contact (radius r/2 in YADE) has the stiffnesses of a sphere on a plane (radius r)
 wall_mat = O.materials.append(FrictMat(young=P["wall_E"], poisson=P["wall_nu"], density=P["rho"],
                                        frictionAngle=math.atan(P["mu"]), label="walls"))
-for w in P["walls"]:
-    O.bodies.append(utils.box(center=w["center"], extents=w["extents"], fixed=True, material=wall_mat))
+WALL_IDS = [O.bodies.append(utils.box(center=w["center"], extents=w["extents"], fixed=True, material=wall_mat))
+            for w in P["walls"]]
 '''
 
 
@@ -303,6 +309,27 @@ enter_round()
 O.engines = O.engines + [PyRunner(command="enter_round()", iterPeriod=P["round_every"])]
 '''
 
+_START = '''
+# the bodies at their given poses, at rest (P["v0"] = 0), in body order
+for k in range(len(P["body_species"])):
+    add_body(k)
+write_spheres("start_spheres.txt")
+'''
+
+# YADE's periodic collider misses the contacts of bodies whose bounds already overlap a box larger than the
+# period at its first (full) sort: bodies resting on the floor fall through it.  The walls therefore stand
+# P["wall_retreat"] away from the bed, outside every bound, for the first step (in which a body falls by
+# g dt^2 / 2, about 1e-7 sphere radii), and are then moved into place; the collider meets the new overlaps
+# as it meets those of moving bodies.
+_START_WALLS = '''
+for wid, w in zip(WALL_IDS, P["walls"]):
+    O.bodies[wid].state.pos = Vector3(*[c - (w["sign"] * P["wall_retreat"] if a == w["axis"] else 0.0)
+                                        for a, c in enumerate(w["center"])])
+O.run(1, True)
+for wid, w in zip(WALL_IDS, P["walls"]):
+    O.bodies[wid].state.pos = Vector3(*w["center"])
+'''
+
 _LOOP = '''
 # largest sphere-sphere overlap of the run, relative to the pair's 2 r1 r2 / (r1 + r2), every few steps
 RESULT["overlap_peak"] = 0.0
@@ -400,21 +427,29 @@ def _rolling_params(mat, r_min: float, mean_mass: float):
                     "eta = mu_r / 2 (the epsd cap mu_r R* Fn for equal spheres)"}
 
 
-def build_script(scene, settings: DEMSettings | None = None) -> tuple[str, dict]:
-    """Script text and the parameter dict (JSON-serialisable, SI units)."""
+def build_script(scene, settings: DEMSettings | None = None, start=None) -> tuple[str, dict]:
+    """Script text and the parameter dict (JSON-serialisable, SI units).
+
+    With ``start`` (a :class:`plugins.dem.StartState`) the bodies are not poured: they are placed
+    at their given poses, at rest, and settle under gravity; the placed spheres are written to
+    ``start_spheres.txt`` before the first step.
+    """
     settings = settings or DEMSettings()
     if settings.threads != 1:
         raise EngineError("YADE runs use one thread (-j1): -j2 was not reproducible")
     mat = scene.material
     L = scene.length_unit
-    species, body_species, sp_info = species_plan(scene, settings)
-    plan = insertion_plan(scene, settings, species)
+    species, body_species, sp_info = species_plan(scene, settings, start)
+    plan = insertion_plan(scene, settings, species, start)
     ts = time_step(scene, settings, species, plan)
     dt = ts["dt"]
     rng = np.random.default_rng([settings.engine_seed(scene), 0x7ADE])
-    rounds = settings.insertion in ROUND_MODES
+    rounds = start is None and settings.insertion in ROUND_MODES
     times = None
-    if rounds:
+    v0 = settings.insert_velocity if start is None else 0.0
+    if start is not None:
+        pos, quat = start.com, start.quat
+    elif rounds:
         pos, quat = round_placement(scene, plan, species, body_species, rng)
     else:
         pos, quat, times = rain_sequence(scene, plan, species, body_species, rng, settings.insert_velocity)
@@ -459,7 +494,7 @@ def build_script(scene, settings: DEMSettings | None = None) -> tuple[str, dict]
         "entry_gap": plan.entry_gap * L, "half_extent": 0.5 * plan.extent * L, "base_top": plan.base_top * L,
         "slow_speed": plan.slow_speed,
         "body_quat": quat.tolist(), "body_time": None if times is None else times.tolist(),
-        "v0": settings.insert_velocity, "check_steps": check_steps, "max_checks": max_checks,
+        "v0": v0, "check_steps": check_steps, "max_checks": max_checks,
         "criterion": settings.end_criterion,
         "threshold": settings.settle_ke if settings.end_criterion == "ke" else settings.settle_unbalanced,
         "settle_checks": settings.settle_checks, "ke_ref": plan.ke_ref,
@@ -469,6 +504,7 @@ def build_script(scene, settings: DEMSettings | None = None) -> tuple[str, dict]
         "z_lost": -2 * rb * L, "bounds": bounds,
         "rain_every": None if plan.rain_interval is None else max(1, int(plan.rain_interval / dt / 4)),
         "overlap_every": overlap_sample_steps(ts),
+        "wall_retreat": 4.0 * rb * L,
     }
     only_spheres = all(sp.is_sphere for sp in species)
     parts = [_HEAD.format(scene=repr(scene).replace("\n", " "))]
@@ -480,7 +516,9 @@ def build_script(scene, settings: DEMSettings | None = None) -> tuple[str, dict]
         parts.append(_FIXED)
     parts.append(_BODY_SPHERE_ONLY if only_spheres else _BODY_CLUMPS)
     parts.append(_ENGINES)
-    parts.append(_ROUNDS if rounds else _RAIN)
+    parts.append(_START if start is not None else _ROUNDS if rounds else _RAIN)
+    if start is not None and walls:
+        parts.append(_START_WALLS)
     parts.append(_LOOP)
     script = "".join(parts)
     info = {
@@ -493,21 +531,25 @@ def build_script(scene, settings: DEMSettings | None = None) -> tuple[str, dict]
         "model": "Hertz-Mindlin (Ip2_FrictMat_FrictMat_MindlinPhys, betan = betas from the restitution, clump "
                  "members damped with the clump mass; docs/contact-physics.md)",
         "settings": settings.to_dict(),
+        "start": None if start is None else {"bodies": int(len(body_species)), "spheres": START_SPHERES_FILE},
     }
     return script, {"params": params, "info": info}
 
 
-def write_script(scene, workdir, settings: DEMSettings | None = None) -> Path:
-    """Write ``script.py``, ``params.json``, ``deck.json`` (derived numbers) and ``scene.json``."""
-    script, d = build_script(scene, settings)
+def write_script(scene, workdir, settings: DEMSettings | None = None, start=None) -> Path:
+    """Write ``script.py``, ``params.json``, ``deck.json`` (derived numbers) and ``scene.json``
+    (and ``start.npz``, the given poses, for a run from ``start``)."""
+    script, d = build_script(scene, settings, start)
     wd = Path(workdir)
     wd.mkdir(parents=True, exist_ok=True)
+    for stale in (RESULT_FILE, SPHERES_FILE, START_SPHERES_FILE, START_FILE, "run.json"):
+        (wd / stale).unlink(missing_ok=True)
+    if start is not None:
+        start.save(wd / START_FILE)
     (wd / SCRIPT_FILE).write_text(script)
     (wd / PARAMS_FILE).write_text(json.dumps(d["params"]))
     (wd / "deck.json").write_text(json.dumps(d["info"], indent=1))
     (wd / "scene.json").write_text(scene.to_json())
-    for stale in (RESULT_FILE, SPHERES_FILE, "run.json"):
-        (wd / stale).unlink(missing_ok=True)
     return wd / SCRIPT_FILE
 
 

@@ -589,6 +589,7 @@ def write_report(out, results, summary, comparison=None):
         add("")
 
     L += _drop_section(results)
+    L += _relax_section(results)
     L += _overlap_section(results)
 
     # ------------------------------------------------------------------ 5/6
@@ -826,6 +827,64 @@ def _drop_section(results) -> list[str]:
         L.append(f"| {sc} | {tpl} | {o} | {_fmt(el, _e(lg, 'restitution')) if el is not None else '–'} | "
                  f"{_fmt(ey, _e(yd, 'restitution')) if ey is not None else '–'} | "
                  f"{'–' if diff is None else f'{diff:.4f}'} | {po} | {nc} | {verdict} |")
+    L.append("")
+    return L
+
+
+def _pour_of(relax_result, results):
+    """The DEM pour (insertion "top" at the default entry gap) of the same engine, scene, count, base
+    and friction as a relaxation, or None."""
+    t = relax_result["task"]
+    mat = t["scene"].get("material", {})
+    want = (float(mat.get("friction", 0.5)), float(mat.get("rolling_friction", 0.0)))
+    best = None
+    for r in results:
+        u = r["task"]
+        if (u.get("engine") != t["engine"] or u.get("scene_name") != t["scene_name"] or not _ok(r)
+                or u.get("group") not in ("scene", "sweep", "size") or (u.get("settings") or {}).get("entry_gap")
+                or u.get("params", {}).get("protocol", "top") != "top"):
+            continue
+        p = u.get("params", {})
+        m = u["scene"].get("material", {})
+        if (p.get("count"), p.get("base")) != (t["params"]["count"], t["params"]["base"]) or \
+                (float(m.get("friction", 0.5)), float(m.get("rolling_friction", 0.0))) != want or \
+                float(m.get("youngs_modulus", 1e7)) != float(mat.get("youngs_modulus", 1e7)):
+            continue
+        if best is None or (r.get("wall_time") or 0) < (best.get("wall_time") or 0):
+            best = r
+    return best
+
+
+def _relax_section(results) -> list[str]:
+    """Relaxations (group "relax"): SDBD beds as DEM starting states, per scene, friction and engine."""
+    rs = [r for r in results if r["task"].get("group") == "relax"]
+    if not rs:
+        return []
+    L = ["### SDBD beds as DEM starting states (relaxation)\n",
+         "The SDBD bed (same count, base and seed as the matched SDBD task) placed in the DEM engine at its exact "
+         "poses, at rest, gravity on, run until settled by the pours' end criterion (plugins/relax.py; "
+         "`sdbd relax`). φ and Z per sphere before → after in the same bulk-region rules; displacement of the "
+         "centres of mass in d (mean, largest, bodies that moved more than 0.1 d); DEM wall time of the "
+         "relaxation against the pour of the same engine, bed and material that reaches a settled bed "
+         "(– where the suite has no such pour).\n",
+         "| scene | μ | μr | engine | φ before → after | Z before → after | displacement mean / max (d) | moved | "
+         "wall time relax / pour |",
+         "|---|---|---|---|---|---|---|---|---|"]
+    key = lambda r: (r["task"]["scene_name"], r["task"]["params"]["friction"], r["task"]["params"]["rolling_friction"],
+                     r["task"]["engine"])
+    for r in sorted(rs, key=key):
+        sc, mu, mur, eng = key(r)
+        if not _ok(r):
+            L.append(f"| {sc} | {mu:g} | {mur:g} | {eng} | {r.get('status')}: {str(r.get('error', ''))[:80]} "
+                     "| | | | |")
+            continue
+        pour = _pour_of(r, results)
+        pt = _t(pour.get("wall_time")) if pour else "–"
+        L.append(f"| {sc} | {mu:g} | {mur:g} | {eng} | {_fmt(_v(r, 'phi_start'), _e(r, 'phi_start'))} → "
+                 f"{_fmt(_v(r, 'phi_bulk'), _e(r, 'phi_bulk'))} | {_fmt(_v(r, 'z_start'), _e(r, 'z_start'), 3)} → "
+                 f"{_fmt(_v(r, 'z_sphere'), _e(r, 'z_sphere'), 3)} | {_v(r, 'displacement_mean'):.3f} / "
+                 f"{_v(r, 'displacement_max'):.3f} | {100 * _v(r, 'moved_fraction'):.0f} % | "
+                 f"{_t(r.get('wall_time'))} / {pt} |")
     L.append("")
     return L
 

@@ -7,7 +7,9 @@
 ``medium`` quick plus larger DEM beds, the LIGGGHTS stiffness series to 10¹⁰ Pa, a wider sweep.
 ``full``   everything: SDBD ≥ 10⁴ (up to 10⁵) bodies per scene with size series, DEM as large
            as a few-hour budget allows, E = 10⁶…10¹⁰ Pa in both engines, the full sweep (LIGGGHTS), all extremes
-           at their full sizes (1:50, aspect 50, 2 000-sphere agglomerates, 10⁷ spheres).
+           at their full sizes (1:50, aspect 50, 2 000-sphere agglomerates, 10⁷ spheres), SDBD beds of
+           spheres, rod-3 and spiky-2 relaxed in both engines at three frictions, with and without
+           rolling resistance.
 ``tiny``   two SDBD tasks for the tests (seconds).
 
 Every suite uses fixed seeds (listed in the report); a task is identified by its ``id``.
@@ -223,6 +225,30 @@ def _drops(scene_names, orientations=("end-on", "flat", "random:1"), speed=1.0):
     return out
 
 
+#: relaxations: scene -> (count, base), the DEM beds of the sweep / scene runs they are compared with
+RELAX_BEDS = {"sphere-mono": (500, 6.0), "rod-3": (250, 7.0), "spiky-2": (300, 12.0)}
+
+
+def _relaxations(scene_names, frictions, rollings, engines=("liggghts", "yade"), timeout=3600):
+    """The SDBD bed of each scene (count and base of :data:`RELAX_BEDS`, the DEM seed: the bed of the
+    matched SDBD task) as the starting state of a DEM run (group "relax", plugins.relax), at each
+    friction and rolling friction, in both engines."""
+    out = []
+    for name in scene_names:
+        n, base = RELAX_BEDS[name]
+        for mu in frictions:
+            for mur in rollings:
+                for engine in engines:
+                    rec = _recipe(name, n, base, seed=DEM_SEED)
+                    rec["material"] = {"friction": mu, "rolling_friction": mur}
+                    out.append({"id": f"relax/{engine}/{name}/n{n}/mu{mu:g}-mur{mur:g}", "engine": engine,
+                                "scene_name": name, "group": "relax", "scene": rec, "settings": {},
+                                "measure": {"rdf": False, "profile": False}, "timeout": timeout,
+                                "params": {"count": n, "base": base, "seed": DEM_SEED, "friction": mu,
+                                           "rolling_friction": mur, "protocol": "start"}})
+    return out
+
+
 def quick():
     tasks = []
     for name in SCENES:
@@ -247,6 +273,7 @@ def quick():
     tasks += _sweep("liggghts", "sphere-mono", 500, 6.0, (1.0,), (0.0, 0.3), ("batch", "rain"), timeout=900)
     tasks += _extremes(full=False)
     tasks += _drops(("sphere-mono", "dimer", "rod-3"))
+    tasks += _relaxations(("rod-3",), (0.5,), (0.0,), timeout=900)
     return tasks
 
 
@@ -315,6 +342,8 @@ def full():
         tasks.append(_sdbd_matched(name, n, base))
     tasks += _extremes(full=True)
     tasks += _drops(tuple(SCENES))
+    # SDBD beds as DEM starting states: toward the high-friction limit, with and without rolling resistance
+    tasks += _relaxations(tuple(RELAX_BEDS), (0.5, 1.0, 10.0), (0.0, 0.3))
     seen, out = set(), []
     for t in tasks:
         if t["id"] not in seen:

@@ -104,10 +104,13 @@ def software_versions() -> dict:
 
 
 def relevant_versions(spec: dict, versions: dict) -> dict:
-    """The subset of ``versions`` a task's result depends on (its cache key)."""
+    """The subset of ``versions`` a task's result depends on (its cache key).  A relaxation
+    depends on the SDBD engine too: it starts from an SDBD bed."""
     keys = ["python", "numpy", "numba", "scipy", "sdbd", "validation_src"]
     if spec.get("engine") in ("liggghts", "yade"):
         keys += ["sdbd_model_src", "plugins_src", spec["engine"]]
+        if spec.get("group") == "relax":
+            keys += ["sdbd_src"]
     else:
         keys += ["sdbd_src"]
     return {k: versions.get(k) for k in keys}
@@ -393,6 +396,9 @@ def _execute(spec: dict, res: dict, workdir_root: str | None):
     if spec.get("group") == "drop":
         _execute_drop(spec, scene, res, workdir_root)
         return
+    if spec.get("group") == "relax":
+        _execute_relax(spec, scene, res, workdir_root)
+        return
     if engine == "sdbd":
         import sdbd
         res["run"]["jit_warmup_seconds"] = _warm_up()
@@ -430,12 +436,7 @@ def _execute(spec: dict, res: dict, workdir_root: str | None):
         res["measure_time"] = time.perf_counter() - t1
         return
     res["notes"] += notes
-    for k in METRICS:
-        if k in m.values:
-            v = m.values[k]
-            e = m.errors.get(k)
-            res["metrics"][k] = {"value": None if v is None or not math.isfinite(float(v)) else float(v),
-                                 "err": None if e is None or not math.isfinite(float(e)) else float(e)}
+    _copy_metrics(res, m)
     res["info"].update({k: m.info[k] for k in ("margin", "contact_tol", "diameter", "region", "n_blocks",
                                                "phi_method", "phi_err_stat", "phi_err_geom") if k in m.info})
     if "rdf_r" in m.arrays:
@@ -449,6 +450,16 @@ def _execute(spec: dict, res: dict, workdir_root: str | None):
             res["notes"].append(f"phi(z) not measured: {exc}")
     res["measure_time"] = time.perf_counter() - t1
     res["status"] = "ok"
+
+
+def _copy_metrics(res: dict, m) -> None:
+    """The scalar metrics (:data:`METRICS`) of a :func:`validation.measure` result into ``res``."""
+    for k in METRICS:
+        if k in m.values:
+            v = m.values[k]
+            e = m.errors.get(k)
+            res["metrics"][k] = {"value": None if v is None or not math.isfinite(float(v)) else float(v),
+                                 "err": None if e is None or not math.isfinite(float(e)) else float(e)}
 
 
 def _execute_drop(spec: dict, scene, res: dict, workdir_root: str | None):
@@ -482,4 +493,49 @@ def _execute_drop(spec: dict, scene, res: dict, workdir_root: str | None):
     res["info"]["template"] = comp.template.name
     if not (r.separated and half.separated):
         res["notes"].append("the body had not left the floor for good at max_time: restitution is the last V_z")
+    res["status"] = "ok"
+
+
+def _execute_relax(spec: dict, scene, res: dict, workdir_root: str | None):
+    """A relaxation (plugins.relax): the scene's SDBD bed (seed and count of the recipe) settled in
+    ``spec["engine"]`` from its exact poses at rest, with the recipe's material (friction and
+    rolling friction are the task's parameters).  Metrics: ``phi_start``/``z_start`` of the SDBD
+    bed, ``phi_bulk``/``z_sphere`` (and the other bulk metrics) of the relaxed bed in the same
+    bulk region rules, ``displacement_mean``/``displacement_max`` of the centres of mass and
+    ``moved_fraction`` (bodies that moved more than 0.1 d), in d."""
+    import tempfile
+
+    import sdbd
+    from plugins import DEMSettings
+    from plugins.relax import relax
+
+    settings = DEMSettings.from_dict(spec.get("settings", {}))
+    res["run"]["jit_warmup_seconds"] = _warm_up()
+    t0 = time.perf_counter()
+    bed = sdbd.deposit(scene)
+    res["run"]["sdbd_seconds"] = time.perf_counter() - t0
+    opts = dict(spec.get("measure", {}), rdf=False)
+    m0, _ = _measure(bed, opts)
+    for k, name in (("phi_bulk", "phi_start"), ("z_sphere", "z_start")):
+        v, e = m0.values.get(k), m0.errors.get(k)
+        res["metrics"][name] = {"value": None if v is None else float(v), "err": None if e is None else float(e)}
+    root = Path(workdir_root or tempfile.gettempdir())
+    wd = root / (spec["id"].replace("/", "_") + "-" + res["key"][:10])
+    t0 = time.perf_counter()
+    relaxed = relax(bed, spec["engine"], settings=settings, workdir=wd, timeout=spec.get("timeout"))
+    wall = time.perf_counter() - t0
+    res["info"]["workdir"] = str(wd)
+    res["run"].update(_run_info(relaxed, wall))
+    rx = relaxed.meta["relax"]
+    res["run"]["start_offset"] = (rx.get("start") or {}).get("max_sphere_offset")
+    for k in ("displacement_mean", "displacement_max", "moved_fraction"):
+        res["metrics"][k] = {"value": float(rx[k]), "err": None}
+    if res["run"].get("overlap_peak") is not None:
+        res["metrics"]["overlap_peak"] = {"value": float(res["run"]["overlap_peak"]), "err": None}
+    t1 = time.perf_counter()
+    m, notes = _measure(relaxed, opts)
+    res["notes"] += notes
+    _copy_metrics(res, m)
+    res["info"].update({k: m.info[k] for k in ("margin", "diameter", "region") if k in m.info})
+    res["measure_time"] = time.perf_counter() - t1
     res["status"] = "ok"
