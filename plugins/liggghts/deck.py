@@ -409,6 +409,7 @@ def build_deck(scene, settings: DEMSettings | None = None, start=None) -> tuple[
         add(f'write_dump all custom {START_DUMP_FILE} {cols0} modify format "{fmt0}"')
         for k in range(len(body_species)):
             add(f"unfix start_{k}")
+        add("run 1 post no   # set up again: the insertion fixes are gone (the settle loop's runs skip it)")
     round_info = {}
     if rounds:
         round_info = _rounds(add, scene, plan, species, body_species, seed, v0, dt, shape_xy)
