@@ -64,7 +64,8 @@ def _tree_hash(*dirs, exclude=()) -> str:
 
 #: sdbd sources a DEM task never runs (the deposition engine, its checker, its CLI): a change
 #: there must not invalidate hours of cached LIGGGHTS/YADE results
-_SDBD_ENGINE_ONLY = ("sdbd/_kernels/", "sdbd/deposit.py", "sdbd/verify.py", "sdbd/cli.py", "sdbd/demo.py")
+_SDBD_ENGINE_ONLY = ("sdbd/_kernels/", "sdbd/_codes.py", "sdbd/deposit.py", "sdbd/verify.py", "sdbd/cli.py",
+                     "sdbd/demo.py", "sdbd/warmup.py")
 
 
 def software_versions() -> dict:
