@@ -22,6 +22,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from functools import lru_cache
+from pathlib import Path
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -64,6 +65,7 @@ __all__ = [
     "assemble_packing",
     "unwrap_bodies",
     "overlap_stats",
+    "minimum_image",
 ]
 
 #: Standard gravity, m/s**2, pointing along -z in every engine.
@@ -313,8 +315,6 @@ def load_start(workdir, scene, info: dict) -> StartState | None:
     """The start state a run directory was written with (``info`` is its ``deck.json``), or None."""
     if not info.get("start"):
         return None
-    from pathlib import Path
-
     path = Path(workdir) / START_FILE
     if not path.exists():
         raise EngineError(f"{workdir}: the run starts from given poses but {START_FILE} is missing")
@@ -339,10 +339,7 @@ def check_placement(start: StartState, placed, engine: str) -> dict:
     got = np.asarray(placed.sphere_centers, dtype=float)
     if got.shape != ref.shape:
         raise EngineError(f"{engine} placed {len(got)} spheres, the start state has {len(ref)}")
-    diff = got - ref
-    for ax in (0, 1):
-        if placed.periodic[ax]:
-            diff[:, ax] -= placed.box[ax] * np.round(diff[:, ax] / placed.box[ax])
+    diff = minimum_image(got - ref, placed.box, placed.periodic)
     dist = np.sqrt(np.sum(diff * diff, axis=1))
     worst = int(np.argmax(dist)) if len(dist) else 0
     err = float(dist[worst]) if len(dist) else 0.0
@@ -682,6 +679,16 @@ def overlap_sample_steps(ts: dict) -> int:
     return max(1, int(ts["steps_per_contact"] // 5))
 
 
+# ------------------------------------------------------------------------------ periodic images
+def minimum_image(d: np.ndarray, box, periodic) -> np.ndarray:
+    """Wrap the difference vectors ``d`` (..., 3) into the nearest image on the periodic axes
+    (x, y) of a cell of base ``box``, in place; returns ``d``."""
+    for ax in (0, 1):
+        if periodic[ax]:
+            d[..., ax] -= box[ax] * np.round(d[..., ax] / box[ax])
+    return d
+
+
 # ------------------------------------------------------------------------------ rotations
 def random_quaternions(n: int, rng: np.random.Generator) -> np.ndarray:
     """Uniformly distributed unit quaternions ``(w, x, y, z)`` (Shoemake)."""
@@ -754,10 +761,7 @@ def random_placement(scene, plan: InsertionPlan, species: list[Species], body_sp
                         if per[1]:
                             gy %= nbin[1]
                         for j in grid.get((gx, gy, kz + dz), ()):
-                            d = pos[j] - p
-                            for ax in (0, 1):
-                                if per[ax]:
-                                    d[ax] -= box[ax] * np.round(d[ax] / box[ax])
+                            d = minimum_image(pos[j] - p, box, per)
                             if d @ d < (rb[i] + rb[j]) ** 2:
                                 clash = True
                                 break
@@ -827,10 +831,7 @@ def rain_sequence(scene, plan: InsertionPlan, species: list[Species], body_speci
                 zj = plan.z_hi - (insert_velocity * dt + 0.5 * GRAVITY * dt * dt) / L
                 if zj < p[2] - 4.0 * rb.max():
                     break
-                d = np.array([pos[j, 0] - p[0], pos[j, 1] - p[1], zj - p[2]])
-                for ax in (0, 1):
-                    if scene.periodic[ax]:
-                        d[ax] -= box[ax] * np.round(d[ax] / box[ax])
+                d = minimum_image(np.array([pos[j, 0] - p[0], pos[j, 1] - p[1], zj - p[2]]), box, scene.periodic)
                 if d @ d < (rb[i] + rb[j]) ** 2 * 1.1:
                     clash = True
                     break
@@ -900,10 +901,7 @@ def overlap_stats(centers, radii, body, periodic, box, walls=None, fixed_centers
             i, j = pairs[:, 0], pairs[:, 1]
             keep = (b[i] != b[j]) & ((i < n_moving) | (j < n_moving))
             i, j = i[keep], j[keep]
-            d = x[i] - x[j]
-            for ax in (0, 1):
-                if periodic[ax]:
-                    d[:, ax] -= box[ax] * np.round(d[:, ax] / box[ax])
+            d = minimum_image(x[i] - x[j], box, periodic)
             dist = np.linalg.norm(d, axis=1)
             ov = (r[i] + r[j] - dist) / np.minimum(r[i], r[j])
             pos = ov > 0

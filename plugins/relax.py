@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from .base import DEMSettings, EngineError, check_timeout, get_engine
-from .dem import StartState
+from .dem import StartState, minimum_image
 
 __all__ = ["relax", "relax_scene", "body_displacements"]
 
@@ -71,10 +71,7 @@ def body_displacements(before, after) -> np.ndarray:
     b = np.asarray(after.body_com, dtype=float)
     if a.shape != b.shape:
         raise ValueError(f"the packings hold {len(a)} and {len(b)} bodies")
-    diff = b - a
-    for ax in (0, 1):
-        if before.periodic[ax]:
-            diff[:, ax] -= before.box[ax] * np.round(diff[:, ax] / before.box[ax])
+    diff = minimum_image(b - a, before.box, before.periodic)
     return np.sqrt(np.sum(diff * diff, axis=1))
 
 
