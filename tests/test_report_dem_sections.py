@@ -110,3 +110,36 @@ def test_relax_tasks_follow_the_summary_contract():
     for t in full:
         assert t["scene"]["material"]["friction"] == t["params"]["friction"]
         assert t["scene"]["material"]["rolling_friction"] == t["params"]["rolling_friction"]
+
+
+def _relax_res(engine, scene, mu, mur, wall=5.0):
+    r = {"id": f"relax/{engine}/{scene}/n500/mu{mu:g}-mur{mur:g}", "status": "ok", "wall_time": wall,
+         "task": {"engine": engine, "scene_name": scene, "group": "relax",
+                  "scene": {"count": 500, "material": {"friction": mu, "rolling_friction": mur}},
+                  "params": {"count": 500, "base": 6.0, "seed": 11, "friction": mu, "rolling_friction": mur,
+                             "protocol": "start"}, "settings": {}},
+         "metrics": {"phi_start": {"value": 0.58, "err": 0.003}, "phi_bulk": {"value": 0.595, "err": 0.004},
+                     "z_start": {"value": 6.0, "err": 0.0}, "z_sphere": {"value": 5.1, "err": 0.05},
+                     "displacement_mean": {"value": 0.12, "err": None},
+                     "displacement_max": {"value": 0.9, "err": None}, "moved_fraction": {"value": 0.4, "err": None}},
+         "run": {}, "info": {}, "arrays": {}, "checks": {}, "notes": []}
+    return r
+
+
+def test_relax_table_pairs_each_relaxation_with_its_pour():
+    pour = _res("liggghts", "sphere-mono", "sweep", params={"base": 6.0, "friction": 1.0, "rolling_friction": 0.0,
+                                                            "protocol": "top"})
+    pour["task"]["scene"]["material"] = {"friction": 1.0, "rolling_friction": 0.0}
+    pour["wall_time"] = 123.0
+    batch = _res("liggghts", "sphere-mono", "sweep", params={"base": 6.0, "friction": 1.0, "protocol": "batch"})
+    batch["task"]["scene"]["material"] = {"friction": 1.0}
+    batch["wall_time"] = 7.0
+    rows = render._relax_section([_relax_res("liggghts", "sphere-mono", 1.0, 0.0),
+                                  _relax_res("liggghts", "sphere-mono", 10.0, 0.0), pour, batch])
+    text = "\n".join(rows)
+    mu1 = next(ln for ln in rows if ln.startswith("| sphere-mono | 1 |"))
+    mu10 = next(ln for ln in rows if ln.startswith("| sphere-mono | 10 |"))
+    assert "5.00 s / 123 s" in mu1           # the "top" pour at the same friction, not the batch one
+    assert mu10.endswith("5.00 s / – |")     # no pour at mu = 10 in these results
+    assert "0.5800 ± 0.0030 → 0.5950 ± 0.0040" in mu1 and "0.120 / 0.900" in mu1 and "40 %" in mu1
+    assert "SDBD beds as DEM starting states" in text
