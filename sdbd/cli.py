@@ -210,7 +210,8 @@ def summary(packing: Packing, wall_seconds: float | None = None) -> dict:
     out = {
         "engine": packing.engine, "bodies": packing.n_bodies, "spheres": packing.n_spheres,
         "wall_seconds": wall_seconds, "run_seconds": run,
-        "spheres_per_second": (packing.n_spheres / run) if run else None,
+        # the deposition loop's rate: SDBD beds only (a DEM run's wall time is not that loop)
+        "spheres_per_second": (packing.n_spheres / run) if run and "run_seconds" in meta else None,
         "rough_phi": packing.rough_phi(), "top": packing.top(),
     }
     if "counters" in meta:
