@@ -46,6 +46,7 @@ __all__ = [
     "InsertionPlan",
     "insertion_plan",
     "start_plan",
+    "start_settle_delay",
     "START_FILE",
     "load_start",
     "check_placement",
@@ -226,6 +227,13 @@ def _sample_scales(size, n: int, rng: np.random.Generator) -> np.ndarray:
     return np.exp(size.sigma * z)
 
 
+#: largest offset (scene units) between a packing's sphere centres and those its poses give
+START_POSE_TOL = 1e-9
+#: fall height (body extents) whose impact the time step of a run from given poses must resolve
+START_FALL_EXTENTS = 2.0
+#: simulated time a run from given poses runs before its settling test starts, in units of
+#: sqrt(extent / g): a bed that is balanced but not stable has begun to move by then
+START_MIN_TIME = 5.0
 #: the start state of a run from given poses, in its work directory
 START_FILE = "start.npz"
 #: most distinct body kinds (template and scale) a run from a given state may have: each is a
@@ -250,22 +258,49 @@ class StartState:
 
     @classmethod
     def from_packing(cls, packing, scene) -> "StartState":
-        """The start state of ``packing`` (its bodies' components must be ``scene``'s).
+        """The start state of ``packing``, whose bodies must be ``scene``'s.
+
+        Centres of mass outside the periodic cell are wrapped into it (the same bed).
 
         Raises
         ------
         EngineError
-            a body whose template is not the scene's component, or more than
-            :data:`MAX_START_SPECIES` distinct body sizes.
+            a packing whose base, periodicity or templates are not the scene's, non-finite or
+            non-unit orientations, non-positive scales, sphere centres that do not follow from the
+            poses (:data:`START_POSE_TOL`), or more than :data:`MAX_START_SPECIES` distinct body
+            sizes.
         """
         n = packing.n_bodies
         if n < 1:
             raise EngineError("the packing has no bodies: nothing to relax")
+        if not (np.allclose(packing.box, scene.base, rtol=1e-12, atol=0)
+                and tuple(bool(p) for p in packing.periodic) == tuple(bool(p) for p in scene.periodic)):
+            raise EngineError(f"the packing's base {tuple(packing.box)} / periodicity {tuple(packing.periodic)} "
+                              f"is not its scene's {tuple(scene.base)} / {tuple(scene.periodic)}")
         comp = np.asarray(packing.body_template, dtype=np.int64)
-        if comp.max() >= len(scene.components):
-            raise EngineError(f"the packing's bodies use template {int(comp.max())}, its scene has "
+        if comp.max() >= len(scene.components) or len(packing.templates) > len(scene.components):
+            raise EngineError(f"the packing's bodies use {len(packing.templates)} templates, its scene has "
                               f"{len(scene.components)} components")
+        for i, t in enumerate(packing.templates):
+            ref = scene.components[i].template
+            if t.n_spheres != ref.n_spheres or not (np.allclose(t.centers, ref.centers, rtol=0, atol=1e-12)
+                                                    and np.allclose(t.radii, ref.radii, rtol=0, atol=1e-12)):
+                raise EngineError(f"template {i} of the packing ({t.name}) is not component {i} of its scene "
+                                  f"({ref.name})")
         scale = np.asarray(packing.body_scale, dtype=float)
+        if not np.all(np.isfinite(scale) & (scale > 0)):
+            raise EngineError("the packing has bodies with a non-positive or non-finite scale")
+        quat = np.array(packing.body_quat, dtype=float)
+        norm = np.sqrt(np.sum(quat * quat, axis=1))
+        if not np.all(np.isfinite(norm) & (np.abs(norm - 1.0) < 1e-9)):
+            k = int(np.argmax(~np.isfinite(norm) | (np.abs(norm - 1.0) >= 1e-9)))
+            raise EngineError(f"body {k} of the packing has no unit orientation quaternion (|q| = {norm[k]!r})")
+        com = np.array(packing.body_com, dtype=float)
+        if not np.all(np.isfinite(com)):
+            raise EngineError("the packing has non-finite centres of mass")
+        for ax in (0, 1):
+            if scene.periodic[ax]:
+                com[:, ax] -= scene.base[ax] * np.floor(com[:, ax] / scene.base[ax])
         keys, first, inverse = np.unique(np.column_stack([comp, scale]), axis=0, return_index=True,
                                          return_inverse=True)
         if len(keys) > MAX_START_SPECIES:
@@ -279,9 +314,14 @@ class StartState:
         counts = np.bincount(body_species, minlength=len(order))
         species = tuple(Species(k, int(keys[j, 0]), float(keys[j, 1]), int(counts[k]),
                                 scene.components[int(keys[j, 0])].template) for k, j in enumerate(order))
-        com = np.array(packing.body_com, dtype=float)
-        quat = np.array(packing.body_quat, dtype=float)
-        return cls(species, body_species.astype(np.int64), com, quat)
+        state = cls(species, body_species.astype(np.int64), com, quat)
+        diff = minimum_image(state.sphere_centers() - np.asarray(packing.sphere_centers, dtype=float),
+                             packing.box, packing.periodic)
+        worst = float(np.max(np.sqrt(np.sum(diff * diff, axis=1))))
+        if worst > START_POSE_TOL:
+            raise EngineError(f"the packing's sphere centres do not follow from its bodies' poses (largest offset "
+                              f"{worst:.3e} scene units): its body_com/body_quat/body_scale are inconsistent")
+        return state
 
     def save(self, path) -> None:
         """Write the state into ``path`` (``.npz``), for the reader of the run."""
@@ -456,6 +496,34 @@ class InsertionPlan:
         return asdict(self)
 
 
+def _base_top(scene, walls) -> float:
+    """Top of what the bodies rest on at the bottom: the floor plane, or the fixed spheres (not those
+    of a cylinder, which are a wall), scene units."""
+    fixed_top = float(np.max(scene.fixed_centers[:, 2] + scene.fixed_radii)) if len(scene.fixed_radii) else 0.0
+    if scene.container == "cylinder":
+        # the cylinder's spheres are walls, not a floor: bodies start above the floor
+        fixed_top = 0.0
+    base_top = fixed_top
+    floors = [coord for ax, coord, sign in walls if ax == 2 and sign > 0]
+    if floors:
+        base_top = max(base_top, max(floors))
+    return base_top
+
+
+def _settle_scales(species: list[Species], density: float, length_unit: float) -> tuple[float, float, float]:
+    """The scales of the settling test: mean body mass (kg), volume-equivalent diameter of the mean
+    body (m) and ``ke_ref = N m g d`` (J)."""
+    L = length_unit
+    counts = np.array([sp.count for sp in species], dtype=float)
+    vols = np.array([sp.volume for sp in species])
+    masses = np.array([density * v * L**3 for v in vols])
+    mean_mass = float((counts * masses).sum() / counts.sum())
+    total_vol = float((counts * vols).sum())
+    ref_size = float((6.0 / math.pi * total_vol / counts.sum()) ** (1.0 / 3.0)) * L
+    ke_ref = float(counts.sum() * mean_mass * GRAVITY * ref_size)
+    return mean_mass, ref_size, ke_ref
+
+
 def insertion_plan(scene, settings: DEMSettings, species: list[Species],
                    start: StartState | None = None) -> InsertionPlan:
     """Where and how bodies enter (``settings.insertion``), or, with ``start``, the plan of a run
@@ -493,14 +561,7 @@ def insertion_plan(scene, settings: DEMSettings, species: list[Species],
     area = (hi[0] - lo[0]) * (hi[1] - lo[1])
     if cyl is not None:
         area = math.pi * max(cyl[2] - rb, 1e-12) ** 2
-    fixed_top = float(np.max(scene.fixed_centers[:, 2] + scene.fixed_radii)) if len(scene.fixed_radii) else 0.0
-    if scene.container == "cylinder":
-        # the cylinder's spheres are walls, not a floor: bodies start above the floor
-        fixed_top = 0.0
-    base_top = fixed_top
-    floors = [coord for ax, coord, sign in walls if ax == 2 and sign > 0]
-    if floors:
-        base_top = max(base_top, max(floors))
+    base_top = _base_top(scene, walls)
     counts = np.array([sp.count for sp in species], dtype=float)
     vols = np.array([sp.volume for sp in species])
     bvols = np.array([4.0 / 3.0 * math.pi * sp.bounding_radius**3 for sp in species])
@@ -532,10 +593,8 @@ def insertion_plan(scene, settings: DEMSettings, species: list[Species],
         fall = rounds["entry_gap"] + rounds["entry_layer"] + 2.0 * rb + rounds["extent"]
     v_imp = math.sqrt(settings.insert_velocity**2 + 2.0 * GRAVITY * fall * L)
     masses = np.array([rho * v * L**3 for v in vols])
-    mean_mass = float((counts * masses).sum() / counts.sum())
+    mean_mass, ref_size, ke_ref = _settle_scales(species, rho, L)
     energy = float((counts * masses).sum() * (GRAVITY * (z_hi + rb) * L + 0.5 * settings.insert_velocity**2))
-    ref_size = float((6.0 / math.pi * total_vol / counts.sum()) ** (1.0 / 3.0)) * L
-    ke_ref = float(counts.sum() * mean_mass * GRAVITY * ref_size)
     return InsertionPlan(settings.insertion, tuple(lo), tuple(hi), cyl, base_top, z_lo, z_hi, region, bed,
                          domain_top, rain_rate, rain_interval, fall, v_imp, energy, ke_ref, mean_mass, ref_size,
                          [list(w) for w in walls], **rounds)
@@ -545,20 +604,18 @@ def start_plan(scene, settings: DEMSettings, species: list[Species], start: Star
     """The plan of a run from the bodies of ``start``, at rest, gravity on (mode ``"start"``).
 
     Nothing enters: the "region" is the bed's bounding box.  The domain reaches ten body extents
-    above the highest body; the energy bound is the potential energy of every body above the
-    floor (all that gravity can release); the time step must resolve a contact after a fall of
-    one body extent (bodies of a stable bed are in contact already; one that is not falls at
-    most about that far before it meets a neighbour).
+    above the highest body.  The energy bound is the potential energy of every body above the
+    lowest height a centre of mass can reach (one bounding radius below the floor, the lowest
+    fixed sphere top or the lowest body, whichever is lowest): all that gravity can release.  The
+    time step must resolve the contact of a body that has fallen two body extents (bodies of a
+    stable bed touch their supports; one that slides or tips off moves at about that speed when it
+    meets the next).
     """
     L = scene.length_unit
     rho = scene.material.density
     walls = _supported_walls(scene)
     rb = max(sp.bounding_radius for sp in species)
-    fixed_top = float(np.max(scene.fixed_centers[:, 2] + scene.fixed_radii)) if len(scene.fixed_radii) else 0.0
-    if scene.container == "cylinder":
-        fixed_top = 0.0
-    floors = [coord for ax, coord, sign in walls if ax == 2 and sign > 0]
-    base_top = max([fixed_top] + floors)
+    base_top = _base_top(scene, walls)
     com = start.com
     z_lo, z_hi = float(com[:, 2].min()), float(com[:, 2].max())
     lo = (float(com[:, 0].min()), float(com[:, 1].min()))
@@ -566,19 +623,24 @@ def start_plan(scene, settings: DEMSettings, species: list[Species], start: Star
     region = (lo[0] - rb, hi[0] + rb, lo[1] - rb, hi[1] + rb, z_lo - rb, z_hi + rb)
     extent = 2.0 * rb
     domain_top = z_hi + rb + 10.0 * extent
-    v_imp = math.sqrt(2.0 * GRAVITY * extent * L)
+    v_imp = math.sqrt(2.0 * GRAVITY * START_FALL_EXTENTS * extent * L)
     masses = np.array([rho * sp.volume * L**3 for sp in species])
-    body_mass = masses[start.body_species]
-    counts = np.array([sp.count for sp in species], dtype=float)
-    mean_mass = float(body_mass.mean())
-    energy = float(np.sum(body_mass * GRAVITY * (com[:, 2] - base_top + rb) * L))
-    total_vol = float((counts * np.array([sp.volume for sp in species])).sum())
-    ref_size = float((6.0 / math.pi * total_vol / counts.sum()) ** (1.0 / 3.0)) * L
-    ke_ref = float(counts.sum() * mean_mass * GRAVITY * ref_size)
+    z_floor = min(base_top, z_lo) - rb
+    energy = float(np.sum(masses[start.body_species] * GRAVITY * (com[:, 2] - z_floor) * L))
+    mean_mass, ref_size, ke_ref = _settle_scales(species, rho, L)
     cyl = tuple(scene.cylinder) if scene.container == "cylinder" else None
     return InsertionPlan("start", lo, hi, cyl, base_top, z_lo, z_hi, region, z_hi + rb, domain_top, None, None,
-                         extent, v_imp, energy, ke_ref, mean_mass, ref_size, [list(w) for w in walls],
-                         extent=extent)
+                         START_FALL_EXTENTS * extent, v_imp, energy, ke_ref, mean_mass, ref_size,
+                         [list(w) for w in walls], extent=extent)
+
+
+def start_settle_delay(plan: InsertionPlan, length_unit: float) -> float:
+    """Simulated time (s) a run from given poses runs before its settling test may pass:
+    :data:`START_MIN_TIME` times ``sqrt(extent / g)`` (the time a body tipping off a balanced
+    pose needs to move by its own size).  Zero for a pour."""
+    if plan.mode != "start":
+        return 0.0
+    return START_MIN_TIME * math.sqrt(plan.extent * length_unit / GRAVITY)
 
 
 def _fall_time(height_si: float, v0: float) -> float:

@@ -92,7 +92,7 @@ def relax(packing, engine: str = "liggghts", *, friction: float | None = None,
         Time step, end criterion, limits (the insertion settings do not apply).
     workdir : path, optional
         Run directory kept afterwards (deck, log, ``start.npz``); default a temporary one,
-        removed once the bed is read.
+        removed once the bed is read (kept when the run fails).
     timeout : float, optional
         Wall-clock limit of the program, s.
 
@@ -127,10 +127,9 @@ def relax(packing, engine: str = "liggghts", *, friction: float | None = None,
     run = eng.run(scene, wd, None, timeout=timeout, progress=progress)
     relaxed = eng.read(wd, scene)
     wall = time.perf_counter() - t0
-    if temporary:
+    if temporary:   # kept when the run fails (the error names its log)
         shutil.rmtree(wd, ignore_errors=True)
-    else:
-        relaxed.meta.setdefault("workdir", str(wd))
+        relaxed.meta.pop("workdir", None)
     d = max(2.0 * float(np.max(sp.radii())) for sp in start.species)
     disp = body_displacements(packing, relaxed) / d
     relaxed.meta["relax"] = {

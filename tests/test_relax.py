@@ -169,3 +169,75 @@ def test_cli_relax_writes_the_relaxed_bed(tmp_path, rod_bed):
     s = json.loads(r.stdout)
     assert s["bodies"] == 40 and s["relax"]["friction"] == 10.0
     assert sdbd.load(out).n_bodies == 40
+
+
+def _replace(bed, **arrays):
+    kw = {k: getattr(bed, k) for k in ("sphere_centers", "sphere_radii", "sphere_body", "body_template",
+                                        "body_com", "body_quat")}
+    kw.update(arrays)
+    return Packing(kw["sphere_centers"], kw["sphere_radii"], kw["sphere_body"], kw["body_template"],
+                   kw["body_com"], kw["body_quat"], bed.box, bed.periodic, bed.templates, meta=bed.meta)
+
+
+def test_inconsistent_or_bad_poses_are_refused_before_any_run(rod_bed):
+    scene = relax_scene(rod_bed)
+    q = np.array(rod_bed.body_quat)
+    q[3] *= 1.5
+    with pytest.raises(plugins.EngineError, match="body 3 .*unit orientation"):
+        StartState.from_packing(_replace(rod_bed, body_quat=q), scene)
+    com = np.array(rod_bed.body_com)
+    com[5, 2] += 0.01                      # the spheres no longer follow from the pose
+    with pytest.raises(plugins.EngineError, match="do not follow from its bodies' poses"):
+        StartState.from_packing(_replace(rod_bed, body_com=com), scene)
+    other = sdbd.Scene.periodic_box(sdbd.parse_shape("rod:4"), count=40, base=(5.0, 5.0), seed=3)
+    with pytest.raises(plugins.EngineError, match="template 0 of the packing"):
+        StartState.from_packing(rod_bed, other)
+
+
+def test_centres_of_mass_outside_the_cell_are_wrapped_not_moved(rod_bed):
+    L = rod_bed.box[0]
+    com = np.array(rod_bed.body_com)
+    c = np.array(rod_bed.sphere_centers)
+    com[0, 0] += L
+    c[rod_bed.sphere_body == 0, 0] += L   # the same bed, body 0 one period over
+    st = StartState.from_packing(_replace(rod_bed, body_com=com, sphere_centers=c), relax_scene(rod_bed))
+    assert st.com[0, 0] == pytest.approx(rod_bed.body_com[0, 0], abs=1e-12)
+
+
+def test_liggghts_regions_hold_the_centres_even_at_the_cell_edges(rod_bed):
+    scene = relax_scene(rod_bed)
+    st = StartState.from_packing(rod_bed, scene)
+    L = rod_bed.box[0]
+    com = st.com.copy()
+    com[0, 0], com[1, 0] = 1e-9, L - 1e-9
+    edge = StartState(st.species, st.body_species, com, st.quat)
+    deck, _ = build_deck(scene, plugins.DEMSettings(), edge)
+    blocks = [ln.split() for ln in deck.splitlines() if ln.startswith("region start_")]
+    assert len(blocks) == rod_bed.n_bodies
+    for k, b in enumerate(blocks):
+        lo = np.array([float(b[3]), float(b[5]), float(b[7])]) / scene.length_unit
+        hi = np.array([float(b[4]), float(b[6]), float(b[8])]) / scene.length_unit
+        assert np.all(hi > lo) and 0.0 <= lo[0] and hi[0] <= L and 0.0 <= lo[1] and hi[1] <= rod_bed.box[1]
+        assert np.all(np.abs(0.5 * (lo + hi) - com[k]) <= 2.1e-7), k
+
+
+def test_liggghts_montecarlo_mass_cannot_start_from_given_poses(rod_bed):
+    scene = relax_scene(rod_bed)
+    with pytest.raises(plugins.EngineError, match="liggghts_mass='explicit'"):
+        build_deck(scene, plugins.DEMSettings(liggghts_mass="montecarlo"), StartState.from_packing(rod_bed, scene))
+
+
+@pytest.mark.dem
+@pytest.mark.parametrize("engine", ["liggghts", "yade"])
+def test_relax_a_walled_mixture(tmp_path, engine):
+    """Spheres and dimers interleaved in a walled box: body order, walls and both species survive."""
+    _skip_unless(engine)
+    comps = [sdbd.Component(sdbd.parse_shape("rod:2"), 0.5), sdbd.Component(sdbd.parse_shape("sphere"), 0.5)]
+    bed = sdbd.deposit(sdbd.Scene.walled_box(comps, 50, base=(5.0, 5.0), seed=5))
+    assert len(set(bed.body_template[:10].tolist())) == 2        # the species are interleaved
+    out = relax(bed, engine, friction=1.0, workdir=tmp_path / "run")
+    assert out.meta["relax"]["start"]["max_sphere_offset"] < 1e-5
+    assert np.array_equal(out.body_template, bed.body_template)
+    r = out.sphere_radii
+    x = out.sphere_centers
+    assert np.all(x[:, :2] - r[:, None] > -0.05) and np.all(x[:, :2] + r[:, None] < 5.05)

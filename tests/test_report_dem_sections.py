@@ -97,7 +97,7 @@ def test_quick_suite_dem_tasks_record_seed_and_protocol():
         if t["engine"] in ("liggghts", "yade") and t["group"] != "drop":   # drop tests settle nothing
             assert t["params"]["seed"] == t["scene"]["seed"]
             # a relaxation enters nothing: it starts from the SDBD bed's poses
-            assert t["params"]["protocol"] == ("start" if t["group"] == "relax" else t["params"]["protocol"])
+            assert (t["group"] == "relax") == (t["params"]["protocol"] == "start")
             assert t["params"]["protocol"] in ("top", "batch", "rain", "start")
 
 

@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from ..base import DEMSettings, EngineError
-from ..dem import (GRAVITY, ROUND_MODES, START_FILE, end_criterion, engine_restitution, entry_rounds, insertion_plan,
+from ..dem import (GRAVITY, ROUND_MODES, START_FILE, start_settle_delay, end_criterion, engine_restitution, entry_rounds, insertion_plan,
                    mass_properties, overlap_sample_steps, settle_speed, species_plan, time_step)
 
 __all__ = ["build_deck", "write_deck", "DUMP_FILE", "DECK_FILE", "INFO_FILE", "next_prime"]
@@ -236,6 +236,9 @@ def build_deck(scene, settings: DEMSettings | None = None, start=None) -> tuple[
         raise EngineError("LIGGGHTS runs support end_criterion='ke' only (the unbalanced-force test is YADE's)")
     if settings.threads != 1:
         raise EngineError("LIGGGHTS runs are serial here (two MPI processes inserted only part of the bodies)")
+    if start is not None and settings.liggghts_mass != "explicit":
+        raise EngineError("a LIGGGHTS run from given poses needs liggghts_mass='explicit': with 'montecarlo' "
+                          "LIGGGHTS moves each template to its Monte Carlo centre of mass, away from the given poses")
     mat = scene.material
     L = scene.length_unit
     species, body_species, sp_info = species_plan(scene, settings, start)
@@ -409,7 +412,10 @@ def build_deck(scene, settings: DEMSettings | None = None, start=None) -> tuple[
         add(f'write_dump all custom {START_DUMP_FILE} {cols0} modify format "{fmt0}"')
         for k in range(len(body_species)):
             add(f"unfix start_{k}")
-        add("run 1 post no   # set up again: the insertion fixes are gone (the settle loop's runs skip it)")
+        # set up again (the insertion fixes are gone; the settle loop's runs skip set-up), and give a
+        # balanced but unstable bed the time to start moving before the settling test may pass
+        delay = max(1, int(math.ceil(start_settle_delay(plan, L) / dt)))
+        add(f"run {delay} post no")
     round_info = {}
     if rounds:
         round_info = _rounds(add, scene, plan, species, body_species, seed, v0, dt, shape_xy)
@@ -469,7 +475,8 @@ def build_deck(scene, settings: DEMSettings | None = None, start=None) -> tuple[
         "rain": rain,
         "rounds": round_info,
         "start": None if start is None else {"bodies": int(len(body_species)), "dump": START_DUMP_FILE,
-                                             "region_half_width_m": START_REGION_HALF_WIDTH * L},
+                                             "region_half_width_m": START_REGION_HALF_WIDTH * L,
+                                             "settle_delay_s": start_settle_delay(plan, L)},
         "end_criterion": end_criterion(settings, plan, dt, check_steps),
         "energy_blowup_J": e_blow,
         "mass_properties": {"mode": settings.liggghts_mass, "ntry": settings.liggghts_ntry, "species": ms_mass},

@@ -136,10 +136,15 @@ def _packing(d: dict, info: dict, scene, settings, species, meta: dict, wd: Path
     if np.any(sp_of < 0) or np.any(sp_of >= len(species)):
         raise EngineError(f"{wd}: atom types in the dump do not match the deck's species")
     if info["multisphere"]:
-        body = d["id_multisphere"][moving].astype(np.int64)
-        single = body < 0
-        # single spheres (sphere species in a mixture) are bodies of their own: key above every body id
-        body = np.where(single, int(body.max(initial=0)) + 1 + ids, body)
+        ms = d["id_multisphere"][moving].astype(np.int64)
+        # single spheres (sphere species in a mixture) are bodies of their own; every body is keyed by
+        # its smallest atom id: atoms are numbered as they are created, so bodies sort in insertion order
+        group = np.where(ms < 0, -1 - ids, ms)
+        _, inv = np.unique(group, return_inverse=True)
+        inv = np.asarray(inv).reshape(-1)
+        first = np.full(int(inv.max(initial=-1)) + 1, np.iinfo(np.int64).max, dtype=np.int64)
+        np.minimum.at(first, inv, ids)
+        body = first[inv]
     else:
         body = ids
     return assemble_packing(scene, settings, species, d["x"][moving], d["radius"][moving], body, ids, sp_of,

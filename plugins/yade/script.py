@@ -38,7 +38,7 @@ from pathlib import Path
 import numpy as np
 
 from ..base import DEMSettings, EngineError
-from ..dem import (GRAVITY, ROUND_MODES, START_FILE, end_criterion, engine_restitution, insertion_plan, mass_properties,
+from ..dem import (GRAVITY, ROUND_MODES, START_FILE, start_settle_delay, end_criterion, engine_restitution, insertion_plan, mass_properties,
                    overlap_sample_steps, rain_sequence, round_placement, settle_speed, simulated_time_limit,
                    species_plan, time_step)
 
@@ -375,7 +375,7 @@ for check in range(P["max_checks"]):
     ok = value == value and value < thr
     if crit == "ke" and P["moving_fraction"] > 0 and moving <= P["moving_fraction"]:
         ok = True
-    if n_in == N and ok:
+    if n_in == N and ok and O.time >= P["settle_after"]:
         nok += 1
     else:
         nok = 0
@@ -505,6 +505,7 @@ def build_script(scene, settings: DEMSettings | None = None, start=None) -> tupl
         "rain_every": None if plan.rain_interval is None else max(1, int(plan.rain_interval / dt / 4)),
         "overlap_every": overlap_sample_steps(ts),
         "wall_retreat": 4.0 * rb * L,
+        "settle_after": start_settle_delay(plan, L),
     }
     only_spheres = all(sp.is_sphere for sp in species)
     parts = [_HEAD.format(scene=repr(scene).replace("\n", " "))]

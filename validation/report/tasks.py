@@ -453,14 +453,17 @@ def _execute(spec: dict, res: dict, workdir_root: str | None):
     res["status"] = "ok"
 
 
+def _metric(v, e) -> dict:
+    """``{"value", "err"}`` of a result, None for what is missing or not finite."""
+    return {"value": None if v is None or not math.isfinite(float(v)) else float(v),
+            "err": None if e is None or not math.isfinite(float(e)) else float(e)}
+
+
 def _copy_metrics(res: dict, m) -> None:
     """The scalar metrics (:data:`METRICS`) of a :func:`validation.measure` result into ``res``."""
     for k in METRICS:
         if k in m.values:
-            v = m.values[k]
-            e = m.errors.get(k)
-            res["metrics"][k] = {"value": None if v is None or not math.isfinite(float(v)) else float(v),
-                                 "err": None if e is None or not math.isfinite(float(e)) else float(e)}
+            res["metrics"][k] = _metric(m.values[k], m.errors.get(k))
 
 
 def _execute_drop(spec: dict, scene, res: dict, workdir_root: str | None):
@@ -518,8 +521,7 @@ def _execute_relax(spec: dict, scene, res: dict, workdir_root: str | None):
     opts = dict(spec.get("measure", {}), rdf=False)
     m0, _ = _measure(bed, opts)
     for k, name in (("phi_bulk", "phi_start"), ("z_sphere", "z_start")):
-        v, e = m0.values.get(k), m0.errors.get(k)
-        res["metrics"][name] = {"value": None if v is None else float(v), "err": None if e is None else float(e)}
+        res["metrics"][name] = _metric(m0.values.get(k), m0.errors.get(k))
     root = Path(workdir_root or tempfile.gettempdir())
     wd = root / (spec["id"].replace("/", "_") + "-" + res["key"][:10])
     t0 = time.perf_counter()
@@ -530,7 +532,7 @@ def _execute_relax(spec: dict, scene, res: dict, workdir_root: str | None):
     rx = relaxed.meta["relax"]
     res["run"]["start_offset"] = (rx.get("start") or {}).get("max_sphere_offset")
     for k in ("displacement_mean", "displacement_max", "moved_fraction"):
-        res["metrics"][k] = {"value": float(rx[k]), "err": None}
+        res["metrics"][k] = _metric(rx[k], None)
     if res["run"].get("overlap_peak") is not None:
         res["metrics"]["overlap_peak"] = {"value": float(res["run"]["overlap_peak"]), "err": None}
     t1 = time.perf_counter()
