@@ -54,6 +54,8 @@ class _State:
     """The flat, fixed-capacity buffers of one run, grown on demand between kernel calls."""
 
     def __init__(self, scene: Scene, fast: bool | None = None):
+        from ._kernels.state import Params, SphereContacts, SpherePivots
+
         comps = scene.components
         #: the single-sphere fast path (``run_spheres``) with its lean per-body storage
         self.fast = _sphere_fast_path(scene) if fast is None else bool(fast)
@@ -178,9 +180,23 @@ class _State:
             cx, cy, r = scene.cylinder
             self.region[:] = [cx - r, cx + r, cy - r, cy + r, 1.0, cx, cy, r]
         tol = scene.tolerances
-        self.iparams = np.array([scene.max_events_per_body, codes.GUARD_POLICY[scene.on_guard],
-                                 0 if (scene.sticky_floor and scene.floor) else -1, 100], dtype=np.int64)
-        self.fparams = np.array([tol.touch, tol.rate, tol.steep, tol.trial_angle, OVERLAP_BOUND, START_MARGIN])
+        self.params = Params(
+            max_events=int(scene.max_events_per_body), guard_policy=int(codes.GUARD_POLICY[scene.on_guard]),
+            sticky_wall=0 if (scene.sticky_floor and scene.floor) else -1, max_redrops=100,
+            tol_touch=float(tol.touch), tol_rate=float(tol.rate), tol_steep=float(tol.steep),
+            trial=float(tol.trial_angle), overlap_bound=OVERLAP_BOUND, margin=START_MARGIN)
+        self.saved = np.empty_like(self.counters)
+        if self.fast:
+            # the sphere kernel's work buffers, one allocation each: the rows of one (n, 4096)
+            # block would lie a multiple of 4 KiB apart, so the same entry of every buffer
+            # would compete for one L1 cache set
+            kcap = 4096
+            self.ck = SphereContacts(np.empty(kcap, np.int64), np.empty(kcap), np.empty(kcap),
+                                     np.empty(kcap, np.int64), np.empty(kcap), np.empty(kcap), np.empty(kcap),
+                                     np.empty(kcap))
+            self.pv = SpherePivots(np.empty(kcap, np.int64), np.empty(kcap), np.empty(kcap), np.empty(kcap),
+                                   np.empty(kcap), np.empty(kcap))
+            self.ties = np.empty((64, 4))
 
     def grow_grid(self, lev: int):
         """Add layers on top of grid level ``lev`` (its block of ``head`` grows at its end)."""
@@ -224,25 +240,29 @@ def engine_state_bytes(state: "_State") -> int:
 
 
 def _run_kernel(scene: Scene, state: _State, progress: Callable[[int, int], None] | None, chunk: int):
+    from ._kernels import state as S
+
     kernel = _kernel(state.fast)
     k = 0
     n = scene.count
     while k < n:
         k_end = min(n, k + chunk)
+        # the records (sdbd/_kernels/state.py) are rebuilt for every call: growing a buffer
+        # replaces its array
+        common = (k, k_end, np.uint64(scene.seed), state.params,
+                  S.Templates(state.tpl_pts, state.tpl_rad, state.tpl_off, state.tpl_cum, state.tpl_size_kind,
+                              state.tpl_size_par, state.tpl_bound),
+                  S.Container(state.region, state.walls), S.Drops(state.given_xy, state.given_q),
+                  S.Grid(state.gi, state.gf, state.head, state.nxt, state.col_top),
+                  S.Fixed(state.fpos, state.frad, state.nfix))
+        log = S.Log(state.counters, state.saved, state.guard_ids)
         if state.fast:
-            args = (
-                k, k_end, np.uint64(scene.seed), state.iparams, state.fparams, state.tpl_rad, state.tpl_cum,
-                state.tpl_size_kind, state.tpl_size_par, state.tpl_bound, state.region, state.walls, state.gi,
-                state.gf, state.head, state.nxt, state.col_top, state.fpos, state.frad, state.nfix, state.body_tpl,
-                state.body_scale, state.contact_off, state.contact_other, state.counters, state.given_xy, state.guard_ids)
+            args = common + (S.SphereBodies(state.body_tpl, state.body_scale, state.contact_off, state.contact_other),
+                             log, state.ck, state.pv, state.ties)
         else:
-            args = (
-                k, k_end, np.uint64(scene.seed), state.iparams, state.fparams, state.tpl_pts, state.tpl_rad,
-                state.tpl_off, state.tpl_cum, state.tpl_size_kind, state.tpl_size_par, state.tpl_bound, state.region,
-                state.walls, state.gi, state.gf, state.head, state.nxt, state.col_top, state.fpos, state.frad,
-                state.nfix, state.body_tpl, state.body_scale, state.body_com, state.body_quat, state.body_off,
-                state.contact_off, state.contact_sph, state.contact_other, state.counters, state.cand_idx,
-                state.cand_sx, state.cand_sy, state.mcap, state.given_xy, state.given_q, state.guard_ids)
+            args = common + (S.Bodies(state.body_tpl, state.body_scale, state.body_com, state.body_quat,
+                                      state.body_off, state.contact_off, state.contact_sph, state.contact_other),
+                             log, S.Candidates(state.cand_idx, state.cand_sx, state.cand_sy), state.mcap)
         if k == 0:
             _say_if_compiling(kernel, args)
         status, k_next = kernel(*args)

@@ -134,7 +134,7 @@ def rotation_contacts(mv, lim, P, A, m, kept1, kept2, ck_sphere, ck_other, ck_sx
     ux, uy, uz = mv[1], mv[2], mv[3]
     ox, oy, oz = mv[4], mv[5], mv[6]
     best = INF
-    ntie = 0
+    ntie = np.int64(0)  # not a literal 0: see loop.run
     search = lim
     for i in range(m):
         for w in range(walls.shape[0]):
@@ -170,7 +170,7 @@ def rotation_contacts(mv, lim, P, A, m, kept1, kept2, ck_sphere, ck_other, ck_sx
             par, q0, q1, q2, w0, w1, w2 = decompose(P[i, 0], P[i, 1], P[i, 2], ox, oy, oz, ux, uy, uz)
             rr = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2)
             # every grid level with its own reach, the levels in order
-            n = 0
+            n = np.int64(0)
             for lev in range(gi.shape[0]):
                 mx, my, mz, xlo, xhi, ylo, yhi, zlo, zhi = arc_window_box(ox, oy, oz, ux, uy, uz, par, q0, q1, q2, w0,
                                                                           w1, w2, rr, cm, sm, ch, sh, half,
@@ -216,7 +216,7 @@ def translation_contacts(mv, lim, P, A, m, ck_sphere, ck_other, ck_sx, ck_sy, nk
     straight line never meets a sphere or plane it is leaving, so they are skipped."""
     vx, vy, vz = mv[1], mv[2], mv[3]
     best = INF
-    ntie = 0
+    ntie = np.int64(0)  # not a literal 0: see loop.run
     for i in range(m):
         for w in range(walls.shape[0]):
             j = -1 - w
@@ -244,7 +244,7 @@ def translation_contacts(mv, lim, P, A, m, ck_sphere, ck_other, ck_sx, ck_sy, nk
         for i in range(m):
             xa, ya, za = P[i, 0] + t0 * vx, P[i, 1] + t0 * vy, P[i, 2] + t0 * vz
             xb, yb, zb = P[i, 0] + t1 * vx, P[i, 1] + t1 * vy, P[i, 2] + t1 * vz
-            n = 0
+            n = np.int64(0)
             for lev in range(gi.shape[0]):
                 reach = A[i] + gf[lev, 8]
                 n = gather(gi, gf, lev, head, nxt, min(xa, xb) - reach, max(xa, xb) + reach, min(ya, yb) - reach,

@@ -22,6 +22,7 @@ from .events import rotation_contacts, rotation_limit, translation_contacts
 from .geometry import INF, TWO_PI, quat_mul, quat_rotate
 from .grid import column_top, fits, insert
 from .motion import contact_gap, displace, select
+from .state import Contacts, Pivots
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -133,19 +134,92 @@ def _apply(mv, step, P, m, c, q):
             q[d] = qn[d] / nrm
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
-def run(k0, k1, seed, iparams, fparams, tpl_pts, tpl_rad, tpl_off, tpl_cum, tpl_size_kind, tpl_size_par, tpl_bound,
-        region, walls, gi, gf, head, nxt, col_top, fpos, frad, nfix, body_tpl, body_scale, body_com, body_quat,
-        body_off, contact_off, contact_sph, contact_other, counters, cand_idx, cand_sx, cand_sy, mcap,
-        given_xy, given_q, guard_ids):
-    """Deposit bodies ``k0 .. k1-1``. Returns ``(status, k)``: ``k`` is the first body not
-    deposited. ``nfix[0]`` is the number of fixed spheres (boundary + deposited).
+# inlined: a call handed these buffers costs ~100 ns per body (numba passes each array as 7-9 scalars)
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _freeze(k, t, scale, m, P, A, c, q, ck, nk, pv, grid, fixed, bodies, log):
+    """Classify the frozen state of body ``k`` (template ``t``, ``m`` spheres ``P``/``A``, centre
+    of mass ``c``, orientation ``q``) and store it: its spheres wrapped into the periodic cell, in
+    the grid, its contacts. Returns ``ST_OK`` or the status of the buffer that is full (nothing
+    is stored then and the counters are restored)."""
+    gi, gf, head, nxt, col_top = grid.gi, grid.gf, grid.head, grid.nxt, grid.col_top
+    fpos, frad, nfix = fixed.pos, fixed.rad, fixed.n
+    counters, saved = log.counters, log.saved
+    ng = _group(ck.other, ck.sx, ck.sy, ck.group, nk, pv.other, pv.sx, pv.sy)
+    # the states counted (docs/model.md): resting on walls alone, and resting on fewer than
+    # three sphere pivots with no wall (hanging below one pivot, hanging on or lying along two)
+    n_sphere_pivots = 0
+    for g in range(ng):
+        if pv.other[g] >= 0:
+            n_sphere_pivots += 1
+    if n_sphere_pivots == 0:
+        counters[C_FLOOR_ONLY] += 1
+    elif ng == n_sphere_pivots and ng == 1:
+        counters[C_HANG_ONE] += 1
+    elif ng == n_sphere_pivots and ng == 2:
+        counters[C_HANG_TWO] += 1
+    # room for it?
+    n0 = nfix[0]
+    for i in range(m):
+        lev = fits(gi, gf, P[i, 2], A[i])
+        if lev >= 0:
+            nfix[1] = lev
+            counters[:] = saved
+            return ST_GRID_FULL
+    if bodies.contact_off[k] + nk > bodies.contact_sph.shape[0]:
+        counters[:] = saved
+        return ST_CONTACTS_FULL
+    # wrap into the periodic cell: the centre of mass first, the spheres with it
+    sx = 0.0
+    sy = 0.0
+    if gi[0, 3]:
+        sx = -math.floor(c[0] / gf[0, 6]) * gf[0, 6]
+    if gi[0, 4]:
+        sy = -math.floor(c[1] / gf[0, 7]) * gf[0, 7]
+    for i in range(m):
+        x = P[i, 0] + sx
+        y = P[i, 1] + sy
+        if gi[0, 3]:
+            x -= math.floor(x / gf[0, 6]) * gf[0, 6]
+        if gi[0, 4]:
+            y -= math.floor(y / gf[0, 7]) * gf[0, 7]
+        fpos[n0 + i, 0], fpos[n0 + i, 1], fpos[n0 + i, 2] = x, y, P[i, 2]
+        frad[n0 + i] = A[i]
+        insert(gi, gf, head, nxt, col_top, fpos, frad, n0 + i)
+    nfix[0] = n0 + m
+    bodies.tpl[k] = t
+    bodies.scale[k] = scale
+    bodies.com[k, 0], bodies.com[k, 1], bodies.com[k, 2] = c[0] + sx, c[1] + sy, c[2]
+    for d in range(4):
+        bodies.quat[k, d] = q[d]
+    bodies.off[k + 1] = bodies.off[k] + m
+    co = bodies.contact_off[k]
+    for kk in range(nk):
+        bodies.contact_sph[co + kk] = ck.sphere[kk]
+        bodies.contact_other[co + kk] = ck.other[kk]
+    bodies.contact_off[k + 1] = co + nk
+    return ST_OK
 
-    ``given_xy`` (N, 2) and ``given_q`` (N, 4) prescribe drop positions and orientations
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def run(k0, k1, seed, prm, tpl, box, drops, grid, fixed, bodies, log, cand, mcap):
+    """Deposit bodies ``k0 .. k1-1``. Returns ``(status, k)``: ``k`` is the first body not
+    deposited. The records are those of :mod:`sdbd._kernels.state` (``cand``: the candidate
+    buffer of a window search, :class:`~sdbd._kernels.state.Candidates`); ``mcap`` is the
+    largest number of spheres of a template.
+
+    ``drops.xy`` (N, 2) and ``drops.q`` (N, 4) prescribe drop positions and orientations
     (NaN: draw it); arrays of length 0 prescribe nothing."""
-    max_events, guard_policy, sticky_wall, max_redrops = iparams[0], iparams[1], iparams[2], iparams[3]
-    tol_touch, tol_rate, tol_steep, trial, overlap_bound, margin = (fparams[0], fparams[1], fparams[2],
-                                                                    fparams[3], fparams[4], fparams[5])
+    max_events, guard_policy, sticky_wall, max_redrops = prm.max_events, prm.guard_policy, prm.sticky_wall, \
+        prm.max_redrops
+    tol_touch, tol_rate, tol_steep, trial, overlap_bound, margin = (prm.tol_touch, prm.tol_rate, prm.tol_steep,
+                                                                    prm.trial, prm.overlap_bound, prm.margin)
+    tpl_pts, tpl_rad, tpl_off, tpl_cum, tpl_size_kind, tpl_size_par, tpl_bound = tpl
+    region, walls = box.region, box.walls
+    given_xy, given_q = drops.xy, drops.q
+    gi, gf, head, nxt, col_top = grid.gi, grid.gf, grid.head, grid.nxt, grid.col_top
+    fpos, frad, nfix = fixed.pos, fixed.rad, fixed.n
+    counters, saved, guard_ids = log.counters, log.saved, log.guard_ids
+    cand_idx, cand_sx, cand_sy = cand.idx, cand.sx, cand.sy
     kcap = 4096
     P = np.empty((mcap, 3))
     A = np.empty(mcap)
@@ -165,10 +239,13 @@ def run(k0, k1, seed, iparams, fparams, tpl_pts, tpl_rad, tpl_off, tpl_cum, tpl_
     tie_sx = np.empty(ntie_cap)
     tie_sy = np.empty(ntie_cap)
     tie_t = np.empty(ntie_cap)
-    saved = np.empty_like(counters)
+    ck = Contacts(ck_sphere, ck_other, ck_sx, ck_sy, ck_group)
+    pv = Pivots(g_other, g_sx, g_sy)
     for k in range(k0, k1):
         saved[:] = counters
-        attempt = 0
+        # np.int64(0), not 0, for every counter a jitted callee takes: numba would also compile the
+        # callee for the argument type Literal[int](0) (a second specialisation, seconds of compile)
+        attempt = np.int64(0)
         while True:
             st = rng.stream(seed, k, attempt)
             t, scale = _draw_body(st, tpl_cum, tpl_size_kind, tpl_size_par)
@@ -195,7 +272,7 @@ def run(k0, k1, seed, iparams, fparams, tpl_pts, tpl_rad, tpl_off, tpl_cum, tpl_
             bscale = scale * tpl_bound[t]
             touch = tol_touch
             theta_eps = 1e-7
-            nk = 0
+            nk = np.int64(0)
             events = 0
             guard = False
             while True:
@@ -308,58 +385,7 @@ def run(k0, k1, seed, iparams, fparams, tpl_pts, tpl_rad, tpl_off, tpl_cum, tpl_
             break
         if events > counters[C_MAX_EVENTS]:
             counters[C_MAX_EVENTS] = events
-        # classify the frozen state
-        ng = _group(ck_other, ck_sx, ck_sy, ck_group, nk, g_other, g_sx, g_sy)
-        # the states counted (docs/model.md): resting on walls alone, and resting on fewer than
-        # three sphere pivots with no wall (hanging below one pivot, hanging on or lying along two)
-        n_sphere_pivots = 0
-        for g in range(ng):
-            if g_other[g] >= 0:
-                n_sphere_pivots += 1
-        if n_sphere_pivots == 0:
-            counters[C_FLOOR_ONLY] += 1
-        elif ng == n_sphere_pivots and ng == 1:
-            counters[C_HANG_ONE] += 1
-        elif ng == n_sphere_pivots and ng == 2:
-            counters[C_HANG_TWO] += 1
-        # room for it?
-        n0 = nfix[0]
-        for i in range(m):
-            lev = fits(gi, gf, P[i, 2], A[i])
-            if lev >= 0:
-                nfix[1] = lev
-                counters[:] = saved
-                return ST_GRID_FULL, k
-        if contact_off[k] + nk > contact_sph.shape[0]:
-            counters[:] = saved
-            return ST_CONTACTS_FULL, k
-        # wrap into the periodic cell: the centre of mass first, the spheres with it
-        sx = 0.0
-        sy = 0.0
-        if gi[0, 3]:
-            sx = -math.floor(c[0] / gf[0, 6]) * gf[0, 6]
-        if gi[0, 4]:
-            sy = -math.floor(c[1] / gf[0, 7]) * gf[0, 7]
-        for i in range(m):
-            x = P[i, 0] + sx
-            y = P[i, 1] + sy
-            if gi[0, 3]:
-                x -= math.floor(x / gf[0, 6]) * gf[0, 6]
-            if gi[0, 4]:
-                y -= math.floor(y / gf[0, 7]) * gf[0, 7]
-            fpos[n0 + i, 0], fpos[n0 + i, 1], fpos[n0 + i, 2] = x, y, P[i, 2]
-            frad[n0 + i] = A[i]
-            insert(gi, gf, head, nxt, col_top, fpos, frad, n0 + i)
-        nfix[0] = n0 + m
-        body_tpl[k] = t
-        body_scale[k] = scale
-        body_com[k, 0], body_com[k, 1], body_com[k, 2] = c[0] + sx, c[1] + sy, c[2]
-        for d in range(4):
-            body_quat[k, d] = q[d]
-        body_off[k + 1] = body_off[k] + m
-        co = contact_off[k]
-        for kk in range(nk):
-            contact_sph[co + kk] = ck_sphere[kk]
-            contact_other[co + kk] = ck_other[kk]
-        contact_off[k + 1] = co + nk
+        status = _freeze(k, t, scale, m, P, A, c, q, ck, nk, pv, grid, fixed, bodies, log)
+        if status != ST_OK:
+            return status, k
     return ST_OK, k1

@@ -263,26 +263,29 @@ def select(c, P, A, m, ck_sphere, ck_other, ck_sx, ck_sy, ck_group, nk, g_other,
         ok, mv = build_motion(kind, a, b, g_other, g_sx, g_sy, fpos, walls, c, P, A, m, tol_steep, st)
         if not ok:
             continue
-        allowed, steep, n2, n3 = evaluate(mv, a, b, c, P, A, ck_sphere, ck_other, ck_sx, ck_sy, ck_group,
-                                          nk, fpos, frad, walls, bscale, tol_rate, tol_steep, trial)
-        if not allowed and mv[8] != 0.0:
-            # a tie drawn from the stream (equally steep axes or senses) that another contact
-            # blocks: the other equally steep choices are tried in a fixed order, so the body
-            # leaves the unstable equilibrium wherever it can
+        # a tie drawn from the stream (equally steep axes or senses) that another contact blocks:
+        # the other equally steep choices are tried in a fixed order, so the body leaves the
+        # unstable equilibrium wherever it can (one evaluate call site: numba inlines it)
+        n_alt = 1
+        if mv[8] != 0.0:
             n_alt = 8 if kind == 1 else 2
-            for k_alt in range(1, n_alt):
+        mv0 = mv
+        allowed, steep, n2, n3 = False, 0.0, 0, 0
+        for k_alt in range(n_alt):
+            alt = mv0
+            if k_alt > 0:
                 if kind == 1:
                     ang = k_alt * (2.0 * math.pi / n_alt)
                     ca, sa = math.cos(ang), math.sin(ang)
-                    alt = (1.0, mv[1] * ca - mv[2] * sa, mv[1] * sa + mv[2] * ca, 0.0, mv[4], mv[5], mv[6], mv[7],
-                           1.0)
+                    alt = (1.0, mv0[1] * ca - mv0[2] * sa, mv0[1] * sa + mv0[2] * ca, 0.0, mv0[4], mv0[5], mv0[6],
+                           mv0[7], 1.0)
                 else:
-                    alt = (1.0, -mv[1], -mv[2], -mv[3], mv[4], mv[5], mv[6], mv[7], 1.0)
-                allowed, steep, n2, n3 = evaluate(alt, a, b, c, P, A, ck_sphere, ck_other, ck_sx, ck_sy, ck_group,
-                                                  nk, fpos, frad, walls, bscale, tol_rate, tol_steep, trial)
-                if allowed:
-                    mv = alt
-                    break
+                    alt = (1.0, -mv0[1], -mv0[2], -mv0[3], mv0[4], mv0[5], mv0[6], mv0[7], 1.0)
+            allowed, steep, n2, n3 = evaluate(alt, a, b, c, P, A, ck_sphere, ck_other, ck_sx, ck_sy, ck_group,
+                                              nk, fpos, frad, walls, bscale, tol_rate, tol_steep, trial)
+            if allowed:
+                mv = alt
+                break
         # candidates come with fewer kept pivots first; one with more replaces one with fewer
         # only if it is steeper beyond the tolerance: at a release the freed motion and the
         # constrained one are tangent (equally steep) and the freed one must win
