@@ -45,7 +45,9 @@ def first_deposit(shape: str, cache_dir: str, root: str = ROOT) -> dict[str, flo
     imports sdbd from ``root``."""
     env = dict(os.environ, NUMBA_CACHE_DIR=cache_dir)
     env["PYTHONPATH"] = os.pathsep.join(p for p in (root, env.get("PYTHONPATH", "")) if p)
-    out = subprocess.run([sys.executable, "-c", _CHILD, shape], env=env, check=True, capture_output=True, text=True)
+    # cwd=root: "python -c" puts the working directory first on sys.path, which would shadow PYTHONPATH
+    out = subprocess.run([sys.executable, "-c", _CHILD, shape], env=env, cwd=root, check=True, capture_output=True,
+                         text=True)
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
