@@ -15,6 +15,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 
 CHILD = r"""
@@ -38,9 +40,12 @@ print(json.dumps(found))
 """
 
 
-def test_no_kernel_function_is_compiled_for_a_literal_argument():
-    # a fresh process: the tests of single helpers call them with literals on purpose
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in (str(ROOT), os.environ.get("PYTHONPATH")) if p))
+@pytest.mark.slow  # compiles both kernels from scratch (about a minute)
+def test_no_kernel_function_is_compiled_for_a_literal_argument(tmp_path):
+    # a fresh process (the tests of single helpers call them with literals on purpose) and an
+    # empty cache: a caller loaded from the cache does not register its callees' specialisations
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in (str(ROOT), os.environ.get("PYTHONPATH")) if p),
+               NUMBA_CACHE_DIR=str(tmp_path))
     res = subprocess.run([sys.executable, "-c", CHILD], env=env, capture_output=True, text=True, timeout=1200)
     assert res.returncode == 0, res.stderr[-4000:]
     found = json.loads(res.stdout.strip().splitlines()[-1])

@@ -311,7 +311,7 @@ def run_spheres(k0, k1, seed, prm, tpl, box, drops, grid, fixed, bodies, log, ck
     write_scale = body_scale.shape[0] > 0
     for k in range(k0, k1):
         _copy(saved, counters)
-        attempt = 0
+        attempt = np.int64(0)  # not a literal 0: numba would compile stream_state for Literal[int](0) too
         while True:
             s = stream_state(seed, k, attempt)
             # loop._draw_body
