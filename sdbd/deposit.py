@@ -54,7 +54,7 @@ class _State:
     """The flat, fixed-capacity buffers of one run, grown on demand between kernel calls."""
 
     def __init__(self, scene: Scene, fast: bool | None = None):
-        from ._kernels.state import Params, SphereContacts, SpherePivots
+        from ._kernels.state import Params
 
         comps = scene.components
         #: the single-sphere fast path (``run_spheres``) with its lean per-body storage
@@ -186,17 +186,9 @@ class _State:
             tol_touch=float(tol.touch), tol_rate=float(tol.rate), tol_steep=float(tol.steep),
             trial=float(tol.trial_angle), overlap_bound=OVERLAP_BOUND, margin=START_MARGIN)
         self.saved = np.empty_like(self.counters)
-        if self.fast:
-            # the sphere kernel's work buffers, one allocation each: the rows of one (n, 4096)
-            # block would lie a multiple of 4 KiB apart, so the same entry of every buffer
-            # would compete for one L1 cache set
-            kcap = 4096
-            self.ck = SphereContacts(np.empty(kcap, np.int64), np.empty(kcap), np.empty(kcap),
-                                     np.empty(kcap, np.int64), np.empty(kcap), np.empty(kcap), np.empty(kcap),
-                                     np.empty(kcap))
-            self.pv = SpherePivots(np.empty(kcap, np.int64), np.empty(kcap), np.empty(kcap), np.empty(kcap),
-                                   np.empty(kcap), np.empty(kcap))
-            self.ties = np.empty((64, 4))
+        # the sphere kernel takes its parameters as two packed arrays
+        self.iparams = np.array(self.params[:4], dtype=np.int64)
+        self.fparams = np.array(self.params[4:], dtype=float)
 
     def grow_grid(self, lev: int):
         """Add layers on top of grid level ``lev`` (its block of ``head`` grows at its end)."""
@@ -247,22 +239,25 @@ def _run_kernel(scene: Scene, state: _State, progress: Callable[[int, int], None
     n = scene.count
     while k < n:
         k_end = min(n, k + chunk)
-        # the records (sdbd/_kernels/state.py) are rebuilt for every call: growing a buffer
-        # replaces its array
-        common = (k, k_end, np.uint64(scene.seed), state.params,
-                  S.Templates(state.tpl_pts, state.tpl_rad, state.tpl_off, state.tpl_cum, state.tpl_size_kind,
-                              state.tpl_size_par, state.tpl_bound),
-                  S.Container(state.region, state.walls), S.Drops(state.given_xy, state.given_q),
-                  S.Grid(state.gi, state.gf, state.head, state.nxt, state.col_top),
-                  S.Fixed(state.fpos, state.frad, state.nfix))
-        log = S.Log(state.counters, state.saved, state.guard_ids)
         if state.fast:
-            args = common + (S.SphereBodies(state.body_tpl, state.body_scale, state.contact_off, state.contact_other),
-                             log, state.ck, state.pv, state.ties)
+            args = (
+                k, k_end, np.uint64(scene.seed), state.iparams, state.fparams, state.tpl_rad, state.tpl_cum,
+                state.tpl_size_kind, state.tpl_size_par, state.tpl_bound, state.region, state.walls, state.gi,
+                state.gf, state.head, state.nxt, state.col_top, state.fpos, state.frad, state.nfix, state.body_tpl,
+                state.body_scale, state.contact_off, state.contact_other, state.counters, state.given_xy, state.guard_ids)
         else:
-            args = common + (S.Bodies(state.body_tpl, state.body_scale, state.body_com, state.body_quat,
-                                      state.body_off, state.contact_off, state.contact_sph, state.contact_other),
-                             log, S.Candidates(state.cand_idx, state.cand_sx, state.cand_sy), state.mcap)
+            # the records (sdbd/_kernels/state.py) are rebuilt for every call: growing a buffer
+            # replaces its array
+            args = (k, k_end, np.uint64(scene.seed), state.params,
+                    S.Templates(state.tpl_pts, state.tpl_rad, state.tpl_off, state.tpl_cum, state.tpl_size_kind,
+                                state.tpl_size_par, state.tpl_bound),
+                    S.Container(state.region, state.walls), S.Drops(state.given_xy, state.given_q),
+                    S.Grid(state.gi, state.gf, state.head, state.nxt, state.col_top),
+                    S.Fixed(state.fpos, state.frad, state.nfix),
+                    S.Bodies(state.body_tpl, state.body_scale, state.body_com, state.body_quat, state.body_off,
+                             state.contact_off, state.contact_sph, state.contact_other),
+                    S.Log(state.counters, state.saved, state.guard_ids),
+                    S.Candidates(state.cand_idx, state.cand_sx, state.cand_sy), state.mcap)
         if k == 0:
             _say_if_compiling(kernel, args)
         status, k_next = kernel(*args)

@@ -268,37 +268,39 @@ def packing_contacts(coff, other, n_fixed, body, offset, sphere, index, kind, k_
     offset[nb] = coff[nb]
 
 
-# One function on purpose: numba passes every array to a jitted callee as 7 to 9 scalars, so a
-# step of this loop moved into its own function costs ~100 ns per call with these buffers (one
-# call per body: 8 % of a sphere run; per event: 20 %) unless numba inlines it, and inlining
-# makes the compile cost what one function costs. Compiled without the runtime's reference
-# counting (``_nrt=False``; it allocates nothing): with it, every helper handed an array (the
-# tie list, the column tops) costs an atomic increment and decrement per call, ~5 % of the run.
-@njit(cache=True, nogil=True, error_model="numpy", _nrt=False)
-def run_spheres(k0, k1, seed, prm, tpl, box, drops, grid, fixed, bodies, log, ck, pv, ties):
+@njit(cache=True, nogil=True, error_model="numpy")
+def run_spheres(k0, k1, seed, iparams, fparams, tpl_rad, tpl_cum, tpl_size_kind, tpl_size_par, tpl_bound,
+                region, walls, gi, gf, head, nxt, col_top, fpos, frad, nfix, body_tpl, body_scale,
+                contact_off, contact_other, counters, given_xy, guard_ids):
     """Deposit single-sphere bodies ``k0 .. k1-1`` (see the module docstring). Returns
-    ``(status, k)`` like ``loop.run``: ``k`` is the first body not deposited.
+    ``(status, k)`` like ``loop.run``. ``body_tpl`` / ``body_scale`` of length 0 are not
+    written (one template / no size distribution)."""
+    # one allocation per buffer: the rows of one (n, 4096) block would lie a multiple of 4 KiB
+    # apart, so the same entry of every buffer would compete for one L1 cache set
+    kcap = 4096
+    return _run_spheres(k0, k1, seed, iparams, fparams, tpl_rad, tpl_cum, tpl_size_kind, tpl_size_par, tpl_bound,
+                        region, walls, gi, gf, head, nxt, col_top, fpos, frad, nfix, body_tpl, body_scale,
+                        contact_off, contact_other, counters, given_xy, guard_ids, np.empty(kcap, np.int64),
+                        np.empty(kcap), np.empty(kcap), np.empty(kcap, np.int64), np.empty(kcap, np.int64),
+                        np.empty(kcap), np.empty(kcap), np.empty(kcap), np.empty(kcap), np.empty(kcap),
+                        np.empty((64, 4)), np.empty_like(counters), np.empty(kcap), np.empty(kcap), np.empty(kcap),
+                        np.empty(kcap))
 
-    The records are those of :mod:`sdbd._kernels.state`. ``bodies.tpl`` / ``bodies.scale`` of
-    length 0 are not written (one template / no size distribution). ``ck`` (the contact list,
-    with the contact normals and distances of the current event), ``pv`` (its pivots) and
-    ``ties`` ((64, 4) rows ``j, sx, sy, t``) are work buffers.
-    """
-    max_events, guard_policy, sticky_wall, max_redrops = prm.max_events, prm.guard_policy, prm.sticky_wall, \
-        prm.max_redrops
-    tol_touch, tol_rate, tol_steep, trial, overlap_bound, margin0 = (prm.tol_touch, prm.tol_rate, prm.tol_steep,
-                                                                     prm.trial, prm.overlap_bound, prm.margin)
-    tpl_rad, tpl_cum, tpl_size_kind, tpl_size_par, tpl_bound = tpl.rad, tpl.cum, tpl.size_kind, tpl.size_par, tpl.bound
-    region, walls = box.region, box.walls
-    given_xy = drops.xy
-    gi, gf, head, nxt, col_top = grid.gi, grid.gf, grid.head, grid.nxt, grid.col_top
-    fpos, frad, nfix = fixed.pos, fixed.rad, fixed.n
-    body_tpl, body_scale, contact_off, contact_other = bodies.tpl, bodies.scale, bodies.contact_off, \
-        bodies.contact_other
-    counters, saved, guard_ids = log.counters, log.saved, log.guard_ids
-    ck_other, ck_sx, ck_sy, ck_group, ck_nx, ck_ny, ck_nz, ck_d = ck.other, ck.sx, ck.sy, ck.group, ck.nx, ck.ny, \
-        ck.nz, ck.d
-    g_other, g_sx, g_sy, g_x, g_y, g_z = pv.other, pv.sx, pv.sy, pv.x, pv.y, pv.z
+
+# Compiled without the runtime's reference counting (``_nrt=False``; it allocates nothing, its
+# caller does): with it, every helper that is handed an array (the tie list, the column tops)
+# costs an atomic increment and decrement per call, ~30 per body, ~5 % of the run.
+@njit(cache=True, nogil=True, error_model="numpy", _nrt=False)
+def _run_spheres(k0, k1, seed, iparams, fparams, tpl_rad, tpl_cum, tpl_size_kind, tpl_size_par, tpl_bound,
+                 region, walls, gi, gf, head, nxt, col_top, fpos, frad, nfix, body_tpl, body_scale,
+                 contact_off, contact_other, counters, given_xy, guard_ids, ck_other, ck_sx, ck_sy, ck_group,
+                 g_other, g_sx, g_sy, g_x, g_y, g_z, ties, saved, ck_nx, ck_ny, ck_nz, ck_d):
+    """:func:`run_spheres` on caller-provided work buffers: the contact list (``ck_*``, with the
+    contact normals and distances of the current event), its pivot groups (``g_*``), the tie
+    list and a copy of the counters."""
+    max_events, guard_policy, sticky_wall, max_redrops = iparams[0], iparams[1], iparams[2], iparams[3]
+    tol_touch, tol_rate, tol_steep, trial, overlap_bound, margin0 = (fparams[0], fparams[1], fparams[2],
+                                                                     fparams[3], fparams[4], fparams[5])
     nlev = gi.shape[0]
     perx, pery = gi[0, 3] != 0, gi[0, 4] != 0
     lx, ly = gf[0, 6], gf[0, 7]

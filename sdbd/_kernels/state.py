@@ -49,17 +49,6 @@ Fixed = namedtuple("Fixed", "pos rad n")
 #: bodies the guard froze
 Log = namedtuple("Log", "counters saved guard_ids")
 
-#: what the sphere kernel stores per body: template index and scale (length 0: not stored),
-#: contact offsets (CSR, int32) and the other party of each contact (``-1 - w`` for wall ``w``)
-SphereBodies = namedtuple("SphereBodies", "tpl scale contact_off contact_other")
-
-#: the contact list of the sphere being deposited: the other party and its periodic shift,
-#: its pivot group, and the contact normal and centre distance of the current event
-SphereContacts = namedtuple("SphereContacts", "other sx sy group nx ny nz d")
-
-#: the pivots (contacts grouped by fixed sphere image or wall) with the pivot centres
-SpherePivots = namedtuple("SpherePivots", "other sx sy x y z")
-
 #: what the general kernel stores per body: template index, scale, centre of mass,
 #: orientation quaternion, sphere offsets (CSR) and the contacts (CSR offsets, the body's sphere
 #: and the other party of each, ``-1 - w`` for wall ``w``)
