@@ -54,6 +54,8 @@ class _State:
     """The flat, fixed-capacity buffers of one run, grown on demand between kernel calls."""
 
     def __init__(self, scene: Scene, fast: bool | None = None):
+        from ._kernels.state import Params
+
         comps = scene.components
         #: the single-sphere fast path (``run_spheres``) with its lean per-body storage
         self.fast = _sphere_fast_path(scene) if fast is None else bool(fast)
@@ -178,9 +180,15 @@ class _State:
             cx, cy, r = scene.cylinder
             self.region[:] = [cx - r, cx + r, cy - r, cy + r, 1.0, cx, cy, r]
         tol = scene.tolerances
-        self.iparams = np.array([scene.max_events_per_body, codes.GUARD_POLICY[scene.on_guard],
-                                 0 if (scene.sticky_floor and scene.floor) else -1, 100], dtype=np.int64)
-        self.fparams = np.array([tol.touch, tol.rate, tol.steep, tol.trial_angle, OVERLAP_BOUND, START_MARGIN])
+        self.params = Params(
+            max_events=int(scene.max_events_per_body), guard_policy=int(codes.GUARD_POLICY[scene.on_guard]),
+            sticky_wall=0 if (scene.sticky_floor and scene.floor) else -1, max_redrops=100,
+            tol_touch=float(tol.touch), tol_rate=float(tol.rate), tol_steep=float(tol.steep),
+            trial=float(tol.trial_angle), overlap_bound=OVERLAP_BOUND, margin=START_MARGIN)
+        self.saved = np.empty_like(self.counters)
+        # the sphere kernel takes its parameters as two packed arrays
+        self.iparams = np.array(self.params[:4], dtype=np.int64)
+        self.fparams = np.array(self.params[4:], dtype=float)
 
     def grow_grid(self, lev: int):
         """Add layers on top of grid level ``lev`` (its block of ``head`` grows at its end)."""
@@ -224,6 +232,8 @@ def engine_state_bytes(state: "_State") -> int:
 
 
 def _run_kernel(scene: Scene, state: _State, progress: Callable[[int, int], None] | None, chunk: int):
+    from ._kernels import state as S
+
     kernel = _kernel(state.fast)
     k = 0
     n = scene.count
@@ -236,13 +246,18 @@ def _run_kernel(scene: Scene, state: _State, progress: Callable[[int, int], None
                 state.gf, state.head, state.nxt, state.col_top, state.fpos, state.frad, state.nfix, state.body_tpl,
                 state.body_scale, state.contact_off, state.contact_other, state.counters, state.given_xy, state.guard_ids)
         else:
-            args = (
-                k, k_end, np.uint64(scene.seed), state.iparams, state.fparams, state.tpl_pts, state.tpl_rad,
-                state.tpl_off, state.tpl_cum, state.tpl_size_kind, state.tpl_size_par, state.tpl_bound, state.region,
-                state.walls, state.gi, state.gf, state.head, state.nxt, state.col_top, state.fpos, state.frad,
-                state.nfix, state.body_tpl, state.body_scale, state.body_com, state.body_quat, state.body_off,
-                state.contact_off, state.contact_sph, state.contact_other, state.counters, state.cand_idx,
-                state.cand_sx, state.cand_sy, state.mcap, state.given_xy, state.given_q, state.guard_ids)
+            # the records (sdbd/_kernels/state.py) are rebuilt for every call: growing a buffer
+            # replaces its array
+            args = (k, k_end, np.uint64(scene.seed), state.params,
+                    S.Templates(state.tpl_pts, state.tpl_rad, state.tpl_off, state.tpl_cum, state.tpl_size_kind,
+                                state.tpl_size_par, state.tpl_bound),
+                    S.Container(state.region, state.walls), S.Drops(state.given_xy, state.given_q),
+                    S.Grid(state.gi, state.gf, state.head, state.nxt, state.col_top),
+                    S.Fixed(state.fpos, state.frad, state.nfix),
+                    S.Bodies(state.body_tpl, state.body_scale, state.body_com, state.body_quat, state.body_off,
+                             state.contact_off, state.contact_sph, state.contact_other),
+                    S.Log(state.counters, state.saved, state.guard_ids),
+                    S.Candidates(state.cand_idx, state.cand_sx, state.cand_sy), state.mcap)
         if k == 0:
             _say_if_compiling(kernel, args)
         status, k_next = kernel(*args)

@@ -313,7 +313,7 @@ def _run_spheres(k0, k1, seed, iparams, fparams, tpl_rad, tpl_cum, tpl_size_kind
     write_scale = body_scale.shape[0] > 0
     for k in range(k0, k1):
         _copy(saved, counters)
-        attempt = 0
+        attempt = np.int64(0)  # not a literal 0: numba would compile stream_state for Literal[int](0) too
         while True:
             s = stream_state(seed, k, attempt)
             # loop._draw_body
