@@ -12,7 +12,7 @@ metrics with standard errors, run time, status, checks; plus versions, machine, 
 tolerances and the regenerating command) and the result cache ``<out>/cache/``.  With
 ``--store DIR`` every finished task's result (metrics and small arrays, no beds) is also kept in
 ``DIR`` as the task ends, keyed like the cache by task and software versions: commit it, and an
-interrupted suite resumes in a later sitting, on any machine with the same versions.  With
+interrupted suite resumes in a later run, on any machine with the same versions.  With
 ``--compare`` the new summary is compared with a reference summary
 (:mod:`validation.report.regress`) and the exit code is 1 when a metric moved beyond its
 tolerance; each such metric is named on standard error.

@@ -9,7 +9,7 @@
   :data:`~validation.report.tasks.STATUS_REUSABLE`), without its traceback, written as
   ``<store>/<sha256>.json`` the moment the task ends and read when the cache has no result for
   the key.  The results hold metrics and small arrays (g(r), φ(z)), never beds, so the store can
-  be committed next to a report: a later sitting, on another machine with the same software
+  be committed next to a report: a later run, on another machine with the same software
   versions (the key), resumes a long suite instead of starting again.
 * Scheduler: ``None``/``"local"`` starts a ``LocalCluster(n_workers, threads_per_worker=1,
   processes=True)``; an address (``tcp://host:8786``) connects to a running cluster (the cache
