@@ -385,9 +385,23 @@ def _warm_up() -> float:
     return time.perf_counter() - t0
 
 
-def _execute(spec: dict, res: dict, workdir_root: str | None):
+def _task_workdir(spec: dict, res: dict, workdir_root: str | None) -> Path:
+    """The run directory of a task: named by its id and key, under ``workdir_root`` (default the
+    system's temporary directory)."""
     import tempfile
 
+    return Path(workdir_root or tempfile.gettempdir()) / (spec["id"].replace("/", "_") + "-" + res["key"][:10])
+
+
+def _record_run(res: dict, packing, wall: float) -> None:
+    """What the run of ``packing`` did into ``res["run"]`` (:func:`_run_info`), and the largest
+    sphere-sphere overlap during a DEM run (not only at the end), in radii, as a metric."""
+    res["run"].update(_run_info(packing, wall))
+    if res["run"].get("overlap_peak") is not None:
+        res["metrics"]["overlap_peak"] = {"value": float(res["run"]["overlap_peak"]), "err": None}
+
+
+def _execute(spec: dict, res: dict, workdir_root: str | None):
     engine = spec["engine"]
     if engine == "test-sleep":  # harness self-test only: a task that hangs (see tests/test_report.py)
         time.sleep(float(spec["params"]["sleep"]))
@@ -411,16 +425,11 @@ def _execute(spec: dict, res: dict, workdir_root: str | None):
 
         settings = DEMSettings.from_dict(spec.get("settings", {}))
         t0 = time.perf_counter()
-        root = Path(workdir_root or tempfile.gettempdir())
-        wd = root / (spec["id"].replace("/", "_") + "-" + res["key"][:10])
+        wd = _task_workdir(spec, res, workdir_root)
         timeout = spec.get("timeout")
         packing = plugins.deposit_with_engine(engine, scene, workdir=wd, settings=settings, timeout=timeout)
         res["info"]["workdir"] = str(wd)
-    wall = time.perf_counter() - t0
-    res["run"].update(_run_info(packing, wall))
-    if res["run"].get("overlap_peak") is not None:
-        # largest sphere-sphere overlap during the run (not only at the end), in radii
-        res["metrics"]["overlap_peak"] = {"value": float(res["run"]["overlap_peak"]), "err": None}
+    _record_run(res, packing, time.perf_counter() - t0)
     opts = spec.get("measure", {})
     t2 = time.perf_counter()
     res["verify"] = _verify(packing, opts).get("verify", {})
@@ -471,15 +480,13 @@ def _execute_drop(spec: dict, scene, res: dict, workdir_root: str | None):
     ``params.orientation`` and ``params.speed`` m/s, run at the scene run's time step and at half
     of it: ``restitution`` is the value at the scene's time step, its ``err`` the change when the
     step is halved; ``peak_overlap`` is in radii of the contacting sphere."""
-    import tempfile
-
     from plugins import DEMSettings
     from plugins.drop import DropSpec, run_drop
 
     p = spec.get("params", {})
     settings = DEMSettings.from_dict(spec.get("settings", {}))
     comp = scene.components[int(p.get("component", 0))]
-    root = Path(workdir_root or tempfile.gettempdir()) / (spec["id"].replace("/", "_") + "-" + res["key"][:10])
+    root = _task_workdir(spec, res, workdir_root)
     runs = []
     for k, frac in enumerate((settings.dt_fraction, 0.5 * settings.dt_fraction)):
         d = DropSpec(comp.template, scene.material, scene.length_unit, orientation=p.get("orientation", "end-on"),
@@ -507,8 +514,6 @@ def _execute_relax(spec: dict, scene, res: dict, workdir_root: str | None):
     bed, ``phi_bulk``/``z_sphere`` (and the other bulk metrics) of the relaxed bed in the same
     bulk region rules, ``displacement_mean``/``displacement_max`` of the centres of mass and
     ``moved_fraction`` (bodies that moved more than 0.1 d), in d."""
-    import tempfile
-
     import sdbd
     from plugins import DEMSettings
     from plugins.relax import relax
@@ -522,19 +527,15 @@ def _execute_relax(spec: dict, scene, res: dict, workdir_root: str | None):
     m0, _ = _measure(bed, opts)
     for k, name in (("phi_bulk", "phi_start"), ("z_sphere", "z_start")):
         res["metrics"][name] = _metric(m0.values.get(k), m0.errors.get(k))
-    root = Path(workdir_root or tempfile.gettempdir())
-    wd = root / (spec["id"].replace("/", "_") + "-" + res["key"][:10])
+    wd = _task_workdir(spec, res, workdir_root)
     t0 = time.perf_counter()
     relaxed = relax(bed, spec["engine"], settings=settings, workdir=wd, timeout=spec.get("timeout"))
-    wall = time.perf_counter() - t0
     res["info"]["workdir"] = str(wd)
-    res["run"].update(_run_info(relaxed, wall))
+    _record_run(res, relaxed, time.perf_counter() - t0)
     rx = relaxed.meta["relax"]
     res["run"]["start_offset"] = (rx.get("start") or {}).get("max_sphere_offset")
     for k in ("displacement_mean", "displacement_max", "moved_fraction"):
         res["metrics"][k] = _metric(rx[k], None)
-    if res["run"].get("overlap_peak") is not None:
-        res["metrics"]["overlap_peak"] = {"value": float(res["run"]["overlap_peak"]), "err": None}
     t1 = time.perf_counter()
     m, notes = _measure(relaxed, opts)
     res["notes"] += notes
