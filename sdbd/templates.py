@@ -31,7 +31,6 @@ from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 __all__ = [
     "Template",
@@ -272,6 +271,10 @@ def _cube_to_ball(u: np.ndarray) -> np.ndarray:
 def _random_rotations(n: int, rng: np.random.Generator) -> np.ndarray:
     """``n`` rotation matrices, uniform on SO(3) (normalised Gaussian quaternions), shape
     ``(n, 3, 3)``."""
+    # imported here: scipy.spatial costs a quarter of a second of start-up, and a deposition
+    # that draws no template never needs it
+    from scipy.spatial.transform import Rotation
+
     q = rng.normal(size=(n, 4))
     q /= np.linalg.norm(q, axis=1, keepdims=True)
     # the draws are read as scalar-first (w, x, y, z); scipy's quaternions are scalar-last
