@@ -261,8 +261,8 @@ def test_arc_window_box_holds_the_padded_arc(p, o, u, t0, half, pad, dirs):
     assert (cm, sm, ch, sh) == (c_m, s_m, c_h, s_h)
     par, q0, q1, q2, w0, w1, w2 = G.decompose(*p, *o, *u)
     rr = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2)
-    mx, my, mz, xlo, xhi, ylo, yhi, zlo, zhi = G.arc_window_box(*o, *u, par, q0, q1, q2, w0, w1, w2, rr, cm, sm, ch,
-                                                                sh, half, pad)
+    mx, my, mz, xlo, xhi, ylo, yhi, zlo, zhi = G.arc_window_box((*o, *u), (par, q0, q1, q2, w0, w1, w2), rr,
+                                                                (cm, sm, ch, sh), half, pad)
     np.testing.assert_allclose([mx, my, mz], naive.rotate(p, o, u, t0 + half), atol=1e-12 * (1 + np.abs(p).max()))
     arc = naive.rotate(p, o, u, np.linspace(t0, t0 + 2 * half, 201))
     off = np.random.default_rng(dirs).normal(size=(201, 3))

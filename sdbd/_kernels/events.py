@@ -172,9 +172,9 @@ def rotation_contacts(mv, lim, P, A, m, kept1, kept2, ck_sphere, ck_other, ck_sx
             # every grid level with its own reach, the levels in order
             n = np.int64(0)
             for lev in range(gi.shape[0]):
-                mx, my, mz, xlo, xhi, ylo, yhi, zlo, zhi = arc_window_box(ox, oy, oz, ux, uy, uz, par, q0, q1, q2, w0,
-                                                                          w1, w2, rr, cm, sm, ch, sh, half,
-                                                                          A[i] + gf[lev, 8])
+                mx, my, mz, xlo, xhi, ylo, yhi, zlo, zhi = arc_window_box((ox, oy, oz, ux, uy, uz),
+                                                                          (par, q0, q1, q2, w0, w1, w2), rr,
+                                                                          (cm, sm, ch, sh), half, A[i] + gf[lev, 8])
                 n = gather(gi, gf, lev, head, nxt, xlo, xhi, ylo, yhi, zlo, zhi, cand_idx, cand_sx, cand_sy, n)
                 if n < 0:
                     return 3, 0.0, 0

@@ -182,11 +182,12 @@ def window_angles(t0, half):
 
 
 @njit(cache=True, nogil=True, inline="always", error_model="numpy")
-def arc_window_box(ox, oy, oz, ux, uy, uz, par, q0, q1, q2, w0, w1, w2, rr, cm, sm, ch, sh, half, pad):
+def arc_window_box(axis, circle, rr, window, half, pad):
     """Axis-aligned box holding every point within ``pad`` of the arc ``p(θ)``, ``θ`` in
     ``[θm - half, θm + half]`` of the circle ``O + par u + q cos θ + w sin θ``
-    of radius ``rr`` (``cm, sm = cos θm, sin θm``; ``ch, sh = cos half, sin half``, see
-    :func:`window_angles`).
+    of radius ``rr``: ``axis`` is ``(ox, oy, oz, ux, uy, uz)``, ``circle`` is
+    ``(par, q0, q1, q2, w0, w1, w2)`` (:func:`decompose` of the moving point) and ``window`` is
+    ``(cos θm, sin θm, cos half, sin half)`` (:func:`window_angles`).
 
     Returns ``(mx, my, mz, xlo, xhi, ylo, yhi, zlo, zhi)``, ``m`` the arc's midpoint. The box is
     the intersection of two that both hold the arc: the cube of half-side ``rr·half`` (its
@@ -195,6 +196,9 @@ def arc_window_box(ox, oy, oz, ux, uy, uz, par, q0, q1, q2, w0, w1, w2, rr, cm, 
     is much thinner across the motion, which is where most of a window's cells are (it is
     used only up to a half circle, ``half <= π/2``).
     """
+    ox, oy, oz, ux, uy, uz = axis
+    par, q0, q1, q2, w0, w1, w2 = circle
+    cm, sm, ch, sh = window
     ax, ay, az = ox + par * ux, oy + par * uy, oz + par * uz
     mx = ax + q0 * cm + w0 * sm
     my = ay + q1 * cm + w1 * sm

@@ -659,7 +659,8 @@ def _run_spheres(k0, k1, seed, iparams, fparams, tpl_rad, tpl_cum, tpl_size_kind
                         for lev in range(nlev):
                             nx, ny, nz, hoff, coff, x0, y0, z0, hx, hy, hz, rmax = _level(gi, gf, lev)
                             mx, my, mz, xlo, xhi, ylo, yhi, zlo, zhi = arc_window_box(
-                                ox, oy, oz, ux, uy, uz, par, q0, q1, q2, w0, w1, w2, rr, cm, sm, ch, sh, half, a + rmax)
+                                (ox, oy, oz, ux, uy, uz), (par, q0, q1, q2, w0, w1, w2), rr, (cm, sm, ch, sh), half,
+                                a + rmax)
                             # grid.gather over the box, candidates processed in the same order
                             i0, i1, j0, j1, kz0, kz1 = _window_cells(col_top, xlo, xhi, ylo, yhi, zlo, zhi, nx, ny,
                                                                      nz, coff, x0, y0, z0, hx, hy, hz, perx, pery,
