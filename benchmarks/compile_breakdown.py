@@ -78,6 +78,9 @@ def main(argv=None) -> int:
     print("-- per pass (s CPU)")
     for p, v in per_pass.most_common(args.n):
         print(f"{v:8.2f}  {p}")
+    print("-- per function and pass (s CPU)")
+    for (fn, p), v in exclusive.most_common(args.n):
+        print(f"{v:8.2f}  {fn}: {p}")
     return 0
 
 

@@ -142,6 +142,17 @@ class _State:
             self.contact_other = _memory.zeros(ccap, dtype=np.int32)
             self.body_com = self.body_quat = self.body_off = None
             self.cand_idx = self.cand_sx = self.cand_sy = None
+            # the sphere kernel's work buffers: the contact list of the body being deposited, its
+            # pivots and the tie list (one allocation each: the rows of one (n, 4096) block would
+            # lie a multiple of 4 KiB apart and compete for one L1 cache set)
+            from ._kernels.state import SphereContacts, SpherePivots
+
+            kcap = 4096
+            self.sphere_contacts = SphereContacts(*(np.empty(kcap, dtype=np.int64 if f in ("other", "group") else float)
+                                                    for f in SphereContacts._fields))
+            self.sphere_pivots = SpherePivots(*(np.empty(kcap, dtype=np.int64 if f == "other" else float)
+                                                for f in SpherePivots._fields))
+            self.ties = np.empty((64, 4))
         else:
             self.body_tpl = _memory.zeros(n, dtype=np.int32)
             self.body_scale = _memory.zeros(n)
@@ -186,9 +197,6 @@ class _State:
             tol_touch=float(tol.touch), tol_rate=float(tol.rate), tol_steep=float(tol.steep),
             trial=float(tol.trial_angle), overlap_bound=OVERLAP_BOUND, margin=START_MARGIN)
         self.saved = np.empty_like(self.counters)
-        # the sphere kernel takes its parameters as two packed arrays
-        self.iparams = np.array(self.params[:4], dtype=np.int64)
-        self.fparams = np.array(self.params[4:], dtype=float)
 
     def grow_grid(self, lev: int):
         """Add layers on top of grid level ``lev`` (its block of ``head`` grows at its end)."""
@@ -239,24 +247,23 @@ def _run_kernel(scene: Scene, state: _State, progress: Callable[[int, int], None
     n = scene.count
     while k < n:
         k_end = min(n, k + chunk)
+        # the records (sdbd/_kernels/state.py) are rebuilt for every call: growing a buffer
+        # replaces its array
+        records = (state.params,
+                   S.Templates(state.tpl_pts, state.tpl_rad, state.tpl_off, state.tpl_cum, state.tpl_size_kind,
+                               state.tpl_size_par, state.tpl_bound),
+                   S.Container(state.region, state.walls), S.Drops(state.given_xy, state.given_q),
+                   S.Grid(state.gi, state.gf, state.head, state.nxt, state.col_top),
+                   S.Fixed(state.fpos, state.frad, state.nfix))
+        log = S.Log(state.counters, state.saved, state.guard_ids)
         if state.fast:
-            args = (
-                k, k_end, np.uint64(scene.seed), state.iparams, state.fparams, state.tpl_rad, state.tpl_cum,
-                state.tpl_size_kind, state.tpl_size_par, state.tpl_bound, state.region, state.walls, state.gi,
-                state.gf, state.head, state.nxt, state.col_top, state.fpos, state.frad, state.nfix, state.body_tpl,
-                state.body_scale, state.contact_off, state.contact_other, state.counters, state.given_xy, state.guard_ids)
+            args = (k, k_end, np.uint64(scene.seed), *records,
+                    S.SphereBodies(state.body_tpl, state.body_scale, state.contact_off, state.contact_other), log,
+                    state.sphere_contacts, state.sphere_pivots, state.ties)
         else:
-            # the records (sdbd/_kernels/state.py) are rebuilt for every call: growing a buffer
-            # replaces its array
-            args = (k, k_end, np.uint64(scene.seed), state.params,
-                    S.Templates(state.tpl_pts, state.tpl_rad, state.tpl_off, state.tpl_cum, state.tpl_size_kind,
-                                state.tpl_size_par, state.tpl_bound),
-                    S.Container(state.region, state.walls), S.Drops(state.given_xy, state.given_q),
-                    S.Grid(state.gi, state.gf, state.head, state.nxt, state.col_top),
-                    S.Fixed(state.fpos, state.frad, state.nfix),
+            args = (k, k_end, np.uint64(scene.seed), *records,
                     S.Bodies(state.body_tpl, state.body_scale, state.body_com, state.body_quat, state.body_off,
-                             state.contact_off, state.contact_sph, state.contact_other),
-                    S.Log(state.counters, state.saved, state.guard_ids),
+                             state.contact_off, state.contact_sph, state.contact_other), log,
                     S.Candidates(state.cand_idx, state.cand_sx, state.cand_sy), state.mcap)
         if k == 0:
             _say_if_compiling(kernel, args)

@@ -418,17 +418,17 @@ from sdbd._kernels import spheres as SPH  # noqa: E402
 
 @pytest.mark.parametrize("shape, fast", [("sphere", True), ("sphere", False), ("rod:3", False)])
 def test_deposition_loops_run_as_plain_python(monkeypatch, shape, fast):
-    """``loop.run`` and ``spheres._run_spheres`` executed as plain Python (``.py_func``; the
+    """``loop.run`` and ``spheres.run_spheres`` executed as plain Python (``.py_func``; the
     helpers they call stay compiled) build the same bed as the compiled loops. Under
     ``NUMBA_DISABLE_JIT=1`` both sides are Python and this covers the loops' source."""
-    if fast and hasattr(SPH._run_spheres, "py_func"):
+    if fast and hasattr(SPH.run_spheres, "py_func"):
         pytest.skip("run_spheres keeps its random stream in a uint64 scalar, which crosses the jit "
                     "boundary as a Python int: only meaningful with NUMBA_DISABLE_JIT=1")
     fc, fr = sdbd.rough_floor((6, 6), seed=1)
     sc = sdbd.Scene.periodic_box(sdbd.parse_shape(shape), 25, (6, 6), seed=3, fixed_centers=fc, fixed_radii=fr)
     ref = sdbd.deposit(sc, fast_path=fast)
     monkeypatch.setattr(LOOP, "run", naive.pyfunc(LOOP.run))
-    monkeypatch.setattr(SPH, "_run_spheres", naive.pyfunc(SPH._run_spheres))
+    monkeypatch.setattr(SPH, "run_spheres", naive.pyfunc(SPH.run_spheres))
     with warnings.catch_warnings():
         # the counter-based streams wrap uint64 on purpose; numpy scalars warn about it
         warnings.simplefilter("ignore", RuntimeWarning)

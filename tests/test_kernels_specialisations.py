@@ -5,9 +5,6 @@ that variable is handed to a jitted callee before the loop that changes it is ty
 the callee (and everything it calls) a second time for the literal: seconds of cold compile per
 kernel for nothing. The kernels start such counters as ``np.int64(0)``.
 
-The one exception is deliberate: the sphere kernel builds a motion with ``spheres._build(0, ...)``,
-``_build(1, ...)``, ``_build(2, ...)``, one small specialisation per motion kind (~1 s of compile
-in all), whose constant kind LLVM folds into the loop.
 """
 import json
 import os
@@ -32,8 +29,6 @@ for name, mod in sorted(sys.modules.items()):
     for attr, obj in vars(mod).items():
         if isinstance(obj, CPUDispatcher) and obj.__module__ == name:
             literal = [str(sig) for sig in obj.overloads if "Literal" in str(sig)]
-            if f"{name}.{attr}" == "sdbd._kernels.spheres._build":
-                literal = [sig for sig in literal if not sig.startswith("(Literal[int]")]
             if literal:
                 found[f"{name}.{attr}"] = literal
 print(json.dumps(found))

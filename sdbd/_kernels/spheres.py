@@ -6,9 +6,12 @@ all horizontal floors (normal ``+e_z``): every floating-point operation that dec
 is the same, in the same order, so the two give the same packing bit for bit (the tests
 compare them). What differs is how the work is organised:
 
-* one jitted function with the hot loops written out: the helpers it calls take scalars and
-  tuples only. Passing arrays to a non-inlined numba function costs an atomic NRT
-  incref/decref per array per call; in the generic loop that was ~45 % of the run time.
+* the loop (:func:`run_spheres`) reads as the model: draw a body, place it, then event by
+  event select a motion (:func:`_select`), find the event that ends it (:func:`_rotation_limit`
+  and :func:`_rotation_contacts`, or :func:`_fall_contacts`), apply it and update the contacts
+  (:func:`_new_contacts`); freeze (:func:`_freeze`). The steps of an event are inlined by LLVM
+  (see :func:`_step`), so the compiled loop is one function, while numba types each step on its
+  own: typing and SSA passes cost more than linearly in a function's size.
 * the random stream is a scalar ``uint64`` (no one-element array per body), orientations are
   not computed (a sphere's orientation means nothing: the draws are still consumed so the
   stream is the same), nothing is allocated per body or per event.
@@ -45,6 +48,18 @@ from .rng import _GOLDEN, _M1, _M2, _mix
 _INV53 = 1.0 / 9007199254740992.0
 
 
+def _step(*, inline=False, arrays=False):
+    """The decorator of a function that only the kernel calls (no Python wrapper is built).
+
+    ``inline``: LLVM inlines it into its caller; for the steps of every event, whose calls would
+    otherwise pass every array of the records they take, field by field (a tenth of a run).
+    ``arrays``: compiled without the runtime's reference counting (``_nrt=False``; nothing here
+    allocates): with it, each call that is handed an array costs an atomic increment and
+    decrement of its count."""
+    return njit(cache=True, nogil=True, error_model="numpy", no_cpython_wrapper=True, no_cfunc_wrapper=True,
+                forceinline=inline, _nrt=not arrays)
+
+
 # ------------------------------------------------------------------ scalar random stream
 @njit(cache=True, nogil=True, error_model="numpy")
 def stream_state(seed, body, attempt):
@@ -63,7 +78,7 @@ def next_uniform(s):
 
 
 # ------------------------------------------------------------ motion algebra (scalars)
-@njit(cache=True, nogil=True, error_model="numpy")
+@_step()
 def _vel(mv, x, y, z):
     """``motion.velocity`` (same arithmetic)."""
     if mv[0] == 0.0:
@@ -76,7 +91,7 @@ def _vel(mv, x, y, z):
     return vx * w, vy * w, vz * w, -px * w * w, -py * w * w, -pz * w * w
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@_step()
 def _disp(mv, step, cs, sn, x, y, z):
     """``motion.displace`` (same arithmetic) with ``cs, sn = cos(step), sin(step)`` given: the
     loop computes them once for its trial step. (Computed here, they were hoisted out of the
@@ -86,7 +101,7 @@ def _disp(mv, step, cs, sn, x, y, z):
     return rotate_point(x, y, z, mv[4], mv[5], mv[6], mv[1], mv[2], mv[3], cs, sn)
 
 
-@njit(cache=True, nogil=True, inline="always", error_model="numpy")
+@_step(inline=True)
 def _contact_normal(px, py, pz, fx, fy, fz, sx, sy):
     """Unit normal from a contact sphere (centre ``f`` shifted by ``(sx, sy)``) to ``p``, and the
     distance: the part of ``motion.contact_rates`` that does not depend on the motion (same
@@ -96,7 +111,7 @@ def _contact_normal(px, py, pz, fx, fy, fz, sx, sy):
     return nx / d, ny / d, nz / d, d
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@_step()
 def _rates_sphere(mv, nx, ny, nz, d, bscale, vx, vy, vz, ax, ay, az):
     """``motion.contact_rates`` for a fixed-sphere contact of normal ``n`` at distance ``d``
     (:func:`_contact_normal`; same arithmetic); ``v``, ``a`` are ``_vel(mv, p)``, the same for
@@ -107,7 +122,7 @@ def _rates_sphere(mv, nx, ny, nz, d, bscale, vx, vy, vz, ax, ay, az):
     return g1, g2 * scale
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@_step()
 def _rates_wall(mv, m0, m1, m2, bscale, vx, vy, vz, ax, ay, az):
     scale = mv[7] if mv[0] != 0.0 else bscale
     g1 = m0 * vx + m1 * vy + m2 * vz
@@ -115,12 +130,12 @@ def _rates_wall(mv, m0, m1, m2, bscale, vx, vy, vz, ax, ay, az):
     return g1, g2 * scale
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@_step()
 def _gap_sphere(x, y, z, qx, qy, qz, a, b):
     return math.sqrt((x - qx) ** 2 + (y - qy) ** 2 + (z - qz) ** 2) - a - b
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@_step(inline=True)
 def _build(kind, sx, sy, sz, tx, ty, tz, cx, cy, cz, px, py, pz, a, tol, s):
     """``motion.build_motion`` for kinds 0, 1, 2 and a one-sphere body. Returns
     ``(ok, mv, state)``."""
@@ -167,14 +182,14 @@ def _build(kind, sx, sy, sz, tx, ty, tz, cx, cy, cz, px, py, pz, a, tol, s):
     return True, (1.0, ux, uy, uz, sx, sy, sz, r, drawn), s
 
 
-@njit(cache=True, nogil=True, inline="always", error_model="numpy")
+@_step(inline=True, arrays=True)
 def _copy(dst, src):
     """``dst[:] = src`` without the temporary copy numba's slice assignment allocates."""
     for q in range(src.shape[0]):
         dst[q] = src[q]
 
 
-@njit(cache=True, nogil=True, inline="always", error_model="numpy")
+@_step(inline=True, arrays=True)
 def _consider(t, j, sx, sy, best, tie_eps, ties, ntie):
     """``events._consider`` for one-sphere bodies; ``ties`` rows are ``(j, sx, sy, t)``."""
     if t > best + tie_eps:
@@ -199,7 +214,7 @@ def _consider(t, j, sx, sy, best, tie_eps, ties, ntie):
 
 
 
-@njit(cache=True, nogil=True, inline="always", error_model="numpy")
+@_step(inline=True, arrays=True)
 def _top_layer(col_top, off, i0, i1, j0, j1, nx, ny, perx, pery, lx, ly, z0, hz, kz1):
     """``kz1`` lowered to the highest grid layer that holds a sphere centre in the columns
     ``[i0, i1] × [j0, j1]`` (columns from ``off``): every sphere centre of a column lies below its ``col_top`` (the
@@ -212,11 +227,13 @@ def _top_layer(col_top, off, i0, i1, j0, j1, nx, ny, perx, pery, lx, ly, z0, hz,
     return kt if kt < kz1 else kz1
 
 
-@njit(cache=True, nogil=True, inline="always", error_model="numpy")
-def _window_cells(col_top, xlo, xhi, ylo, yhi, zlo, zhi, nx, ny, nz, coff, x0, y0, z0, hx, hy, hz, perx, pery, lx,
-                  ly):
-    """The cell ranges ``(i0, i1, j0, j1, kz0, kz1)`` of one grid level that a search box
-    overlaps (as ``grid.gather``), the top layer lowered by :func:`_top_layer`."""
+@_step(inline=True, arrays=True)
+def _window_cells(col_top, box, level, perx, pery, lx, ly):
+    """The cell ranges ``(i0, i1, j0, j1, kz0, kz1)`` of one grid level (``level``, the tuple of
+    :func:`_level`) that the search box ``(xlo, xhi, ylo, yhi, zlo, zhi)`` overlaps (as
+    ``grid.gather``), the top layer lowered by :func:`_top_layer`."""
+    xlo, xhi, ylo, yhi, zlo, zhi = box
+    nx, ny, nz, hoff, coff, x0, y0, z0, hx, hy, hz, rmax = level
     i0, i1 = _axis_range(xlo, xhi, x0, hx, nx, perx)
     j0, j1 = _axis_range(ylo, yhi, y0, hy, ny, pery)
     kz0 = int(math.floor((zlo - z0) / hz))
@@ -229,7 +246,7 @@ def _window_cells(col_top, xlo, xhi, ylo, yhi, zlo, zhi, nx, ny, nz, coff, x0, y
     return i0, i1, j0, j1, kz0, kz1
 
 
-@njit(cache=True, nogil=True, inline="always", error_model="numpy")
+@_step(inline=True, arrays=True)
 def _level(gi, gf, lev):
     """One grid level's geometry: ``(nx, ny, nz, head_offset, column_offset, x0, y0, z0, hx, hy,
     hz, rmax)`` (see :mod:`sdbd._kernels.grid`)."""
@@ -237,7 +254,7 @@ def _level(gi, gf, lev):
             gf[lev, 3], gf[lev, 4], gf[lev, 5], gf[lev, 8])
 
 
-# ------------------------------------------------------------------------- the loop
+# ---------------------------------------------------------------- the Packing's columns
 @njit(cache=True, nogil=True, error_model="numpy")
 def packing_contacts(coff, other, n_fixed, body, offset, sphere, index, kind, k_sphere, k_fixed, k_wall):
     """The Packing's sphere and contact columns from the kernel's (``contact_off``,
@@ -268,449 +285,712 @@ def packing_contacts(coff, other, n_fixed, body, offset, sphere, index, kind, k_
     offset[nb] = coff[nb]
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
-def run_spheres(k0, k1, seed, iparams, fparams, tpl_rad, tpl_cum, tpl_size_kind, tpl_size_par, tpl_bound,
-                region, walls, gi, gf, head, nxt, col_top, fpos, frad, nfix, body_tpl, body_scale,
-                contact_off, contact_other, counters, given_xy, guard_ids):
-    """Deposit single-sphere bodies ``k0 .. k1-1`` (see the module docstring). Returns
-    ``(status, k)`` like ``loop.run``. ``body_tpl`` / ``body_scale`` of length 0 are not
-    written (one template / no size distribution)."""
-    # one allocation per buffer: the rows of one (n, 4096) block would lie a multiple of 4 KiB
-    # apart, so the same entry of every buffer would compete for one L1 cache set
-    kcap = 4096
-    return _run_spheres(k0, k1, seed, iparams, fparams, tpl_rad, tpl_cum, tpl_size_kind, tpl_size_par, tpl_bound,
-                        region, walls, gi, gf, head, nxt, col_top, fpos, frad, nfix, body_tpl, body_scale,
-                        contact_off, contact_other, counters, given_xy, guard_ids, np.empty(kcap, np.int64),
-                        np.empty(kcap), np.empty(kcap), np.empty(kcap, np.int64), np.empty(kcap, np.int64),
-                        np.empty(kcap), np.empty(kcap), np.empty(kcap), np.empty(kcap), np.empty(kcap),
-                        np.empty((64, 4)), np.empty_like(counters), np.empty(kcap), np.empty(kcap), np.empty(kcap),
-                        np.empty(kcap))
+# --------------------------------------------------------------- one body, step by step
+_THETA_EPS = 1e-7   # a release root below it is the event just met (events.rotation_limit)
 
 
-# Compiled without the runtime's reference counting (``_nrt=False``; it allocates nothing, its
-# caller does): with it, every helper that is handed an array (the tie list, the column tops)
-# costs an atomic increment and decrement per call, ~30 per body, ~5 % of the run.
-@njit(cache=True, nogil=True, error_model="numpy", _nrt=False)
-def _run_spheres(k0, k1, seed, iparams, fparams, tpl_rad, tpl_cum, tpl_size_kind, tpl_size_par, tpl_bound,
-                 region, walls, gi, gf, head, nxt, col_top, fpos, frad, nfix, body_tpl, body_scale,
-                 contact_off, contact_other, counters, given_xy, guard_ids, ck_other, ck_sx, ck_sy, ck_group,
-                 g_other, g_sx, g_sy, g_x, g_y, g_z, ties, saved, ck_nx, ck_ny, ck_nz, ck_d):
-    """:func:`run_spheres` on caller-provided work buffers: the contact list (``ck_*``, with the
-    contact normals and distances of the current event), its pivot groups (``g_*``), the tie
-    list and a copy of the counters."""
-    max_events, guard_policy, sticky_wall, max_redrops = iparams[0], iparams[1], iparams[2], iparams[3]
-    tol_touch, tol_rate, tol_steep, trial, overlap_bound, margin0 = (fparams[0], fparams[1], fparams[2],
-                                                                     fparams[3], fparams[4], fparams[5])
-    nlev = gi.shape[0]
+@_step(arrays=True)
+def _draw(s, tpl):
+    """``loop._draw_body``: the template and scale of the next body; then the three draws of
+    its orientation (a sphere's orientation means nothing: they are consumed so that the stream
+    is the general kernel's). Returns ``(s, t, scale)``."""
+    s, u = next_uniform(s)
+    t = 0
+    while t < tpl.cum.shape[0] - 1 and u >= tpl.cum[t]:
+        t += 1
+    skind = tpl.size_kind[t]
+    spar = tpl.size_par[t]
+    scale = 1.0
+    if skind == 1:
+        s, u = next_uniform(s)
+        scale = 1.0 + spar * (2.0 * u - 1.0)
+    elif skind == 2:
+        while True:
+            s, u1 = next_uniform(s)
+            s, u2 = next_uniform(s)
+            z = math.sqrt(-2.0 * math.log(1.0 - u1)) * math.cos(2.0 * math.pi * u2)
+            if abs(z) <= 4.0:
+                break
+        scale = math.exp(spar * z)
+    # rng.random_quaternion
+    s = s + _GOLDEN
+    s = s + _GOLDEN
+    s = s + _GOLDEN
+    return s, t, scale
+
+
+@_step(arrays=True)
+def _place(s, k, attempt, a, margin, box, drops, grid):
+    """``loop._place`` with one sphere at the body origin: the drop position of body ``k``,
+    ``margin`` above everything below it. Returns ``(ok, s, cx, cy, cz)``; not ``ok`` when no
+    position clears the container."""
+    region, walls = box.region, box.walls
+    gi, gf, col_top = grid.gi, grid.gf, grid.col_top
     perx, pery = gi[0, 3] != 0, gi[0, 4] != 0
     lx, ly = gf[0, 6], gf[0, 7]
-    cell = search_cell(gf)
-    sin_trial, cos_trial = sincos(trial)
-    nw = walls.shape[0]
-    ntpl = tpl_cum.shape[0]
-    kcap = ck_other.shape[0]
-    write_tpl = body_tpl.shape[0] > 0
-    write_scale = body_scale.shape[0] > 0
+    gxy = drops.xy.shape[0] > k and attempt == 0
+    ok = False
+    cx = cy = cz = 0.0
+    for tries in range(100000):
+        s, u = next_uniform(s)
+        cx = region[0] + (region[1] - region[0]) * u
+        s, u = next_uniform(s)
+        cy = region[2] + (region[3] - region[2]) * u
+        nan_g = True
+        if gxy:
+            gx, gy = drops.xy[k, 0], drops.xy[k, 1]
+            if not math.isnan(gx):
+                cx, cy = gx, gy
+                nan_g = False
+        px, py = cx + 0.0, cy + 0.0
+        ok = True
+        if region[4] > 0.0:
+            if math.hypot(px - region[5], py - region[6]) + a > region[7]:
+                ok = False
+        if ok:
+            top = -np.inf
+            for lev in range(gi.shape[0]):
+                nx, ny, nz, hoff, coff, x0, y0, z0, hx, hy, hz, rmax = _level(gi, gf, lev)
+                reach = a + rmax
+                i0, i1 = _axis_range(px - reach, px + reach, x0, hx, nx, perx)
+                j0, j1 = _axis_range(py - reach, py + reach, y0, hy, ny, pery)
+                t_lev = columns_max(col_top, coff, i0, i1, j0, j1, nx, ny, perx, pery, lx, ly)
+                if t_lev > top:
+                    top = t_lev
+            cz = -INF
+            need = top + a + margin - 0.0
+            if need > cz:
+                cz = need
+            for w in range(walls.shape[0]):
+                mz = walls[w, 2]
+                if mz > 1e-12:
+                    need = (walls[w, 3] + a + margin - walls[w, 0] * px - walls[w, 1] * py) / mz - 0.0
+                    if need > cz:
+                        cz = need
+            if not math.isfinite(cz):
+                cz = gf[0, 2]
+            break
+        if not nan_g:
+            break
+        # a new orientation (three draws) and another position
+        s = s + _GOLDEN
+        s = s + _GOLDEN
+        s = s + _GOLDEN
+    return ok, s, cx, cy, cz
+
+
+@_step(inline=True, arrays=True)
+def _group(ck, nk, pv, fpos):
+    """``loop._group``: the pivots (distinct contact parties) of the ``nk`` contacts, with their
+    positions, and each contact's pivot. Returns their number."""
+    ng = 0
+    for kk in range(nk):
+        found = -1
+        for g in range(ng):
+            if pv.other[g] == ck.other[kk] and pv.sx[g] == ck.sx[kk] and pv.sy[g] == ck.sy[kk]:
+                found = g
+                break
+        if found < 0:
+            j = ck.other[kk]
+            pv.other[ng], pv.sx[ng], pv.sy[ng] = j, ck.sx[kk], ck.sy[kk]
+            if j >= 0:
+                pv.x[ng], pv.y[ng], pv.z[ng] = fpos[j, 0] + ck.sx[kk], fpos[j, 1] + ck.sy[kk], fpos[j, 2]
+            found = ng
+            ng += 1
+        ck.group[kk] = found
+    return ng
+
+
+@_step(inline=True, arrays=True)
+def _evaluate(mv, kind, ga, gb, c, a, bscale, nk, ck, fixed, walls, prm, trig, best_kind, best_steep):
+    """``motion.evaluate`` of the motion ``mv`` (kind 0, 1 or 2, keeping the contacts of the
+    pivots ``ga``, ``gb``) for the sphere centred at ``c``: whether it descends and every other
+    contact allows it, to first order, second order or by the trial step ``trig = (cos, sin)``
+    of ``prm.trial``. A motion drawn from the stream (a tie of equally steep axes or senses)
+    that a contact blocks is retried with the other equally steep choices in a fixed order
+    (``motion.select``). Returns ``(allowed, mv, steep, n2, n3)``: the motion tried last, its
+    steepness and the contacts decided at second order and by the trial step."""
+    tol_steep, tol_rate, trial = prm.tol_steep, prm.tol_rate, prm.trial
+    cos_trial, sin_trial = trig
+    fpos, frad = fixed.pos, fixed.rad
+    cx, cy, cz = c
+    px, py, pz = cx + 0.0, cy + 0.0, cz + 0.0
+    n_alt = 1
+    if mv[8] != 0.0:
+        n_alt = 8 if kind == 1 else 2
+    mv0 = mv
+    allowed = False
+    steep = 0.0
+    n2 = 0
+    n3 = 0
+    for k_alt in range(n_alt):
+        if k_alt > 0:
+            if kind == 1:
+                ang = k_alt * (2.0 * math.pi / n_alt)
+                ca, sa = math.cos(ang), math.sin(ang)
+                mv = (1.0, mv0[1] * ca - mv0[2] * sa, mv0[1] * sa + mv0[2] * ca, 0.0, mv0[4], mv0[5],
+                      mv0[6], mv0[7], 1.0)
+            else:
+                mv = (1.0, -mv0[1], -mv0[2], -mv0[3], mv0[4], mv0[5], mv0[6], mv0[7], 1.0)
+        vx, vy, vz, ax, ay, az = _vel(mv, cx, cy, cz)
+        vn = math.sqrt(vx * vx + vy * vy + vz * vz)
+        n2 = 0
+        n3 = 0
+        allowed = True
+        if vz < -tol_steep:
+            steep = vz / vn
+        elif vz <= tol_steep:
+            sc = mv[7] if mv[0] != 0.0 else bscale
+            if az * sc < -tol_steep:
+                steep = -1e-300
+                n2 += 1
+            else:
+                allowed = False
+        else:
+            allowed = False
+        if not allowed:
+            continue
+        # a motion that cannot replace the best one needs no contact tests (a drawn one does:
+        # whether it is blocked decides whether the others are tried)
+        if n_alt == 1 and not (steep < best_steep - tol_steep or (best_kind < 0 and steep < best_steep)):
+            allowed = False
+            break
+        step = trial if mv[0] != 0.0 else trial * bscale
+        # the sphere is the body: p = c (both moved by the same arithmetic), so its velocity and
+        # acceleration are those of c
+        for kk in range(nk):
+            g = ck.group[kk]
+            if g == ga or g == gb:
+                continue
+            j = ck.other[kk]
+            if j >= 0:
+                r1, r2 = _rates_sphere(mv, ck.nx[kk], ck.ny[kk], ck.nz[kk], ck.d[kk], bscale, vx, vy, vz, ax, ay, az)
+            else:
+                w = -1 - j
+                r1, r2 = _rates_wall(mv, walls[w, 0], walls[w, 1], walls[w, 2], bscale, vx, vy, vz, ax, ay, az)
+            if r1 > tol_rate:
+                continue
+            if r1 < -tol_rate:
+                allowed = False
+                break
+            if r2 > tol_rate:
+                n2 += 1
+                continue
+            if r2 < -tol_rate:
+                allowed = False
+                break
+            x, y, z = _disp(mv, step, cos_trial, sin_trial, px, py, pz)
+            if j >= 0:
+                qx, qy, qz = fpos[j, 0] + ck.sx[kk], fpos[j, 1] + ck.sy[kk], fpos[j, 2]
+                before = _gap_sphere(px, py, pz, qx, qy, qz, a, frad[j])
+                after = _gap_sphere(x, y, z, qx, qy, qz, a, frad[j])
+            else:
+                w = -1 - j
+                before = walls[w, 0] * px + walls[w, 1] * py + walls[w, 2] * pz - walls[w, 3] - a
+                after = walls[w, 0] * x + walls[w, 1] * y + walls[w, 2] * z - walls[w, 3] - a
+            if after > before:
+                n3 += 1
+                continue
+            allowed = False
+            break
+        if allowed:
+            break
+    return allowed, mv, steep, n2, n3
+
+
+@_step(inline=True, arrays=True)
+def _select(s, c, a, bscale, nk, ng, ck, pv, fixed, walls, prm, trig, counters):
+    """``motion.select``: the steepest allowed motion of the sphere centred at ``c`` with ``nk``
+    contacts on ``ng`` pivots: free fall, a roll on one sphere pivot, a roll on two. (With
+    horizontal walls only, the motions on a wall pivot do not exist.) Returns
+    ``(kind, g1, g2, mv, s)``; ``kind`` -1 when none is allowed (the body is stable)."""
+    fpos = fixed.pos
+    cx, cy, cz = c
+    px, py, pz = cx + 0.0, cy + 0.0, cz + 0.0
+    tol_steep = prm.tol_steep
+    for kk in range(nk):
+        j = ck.other[kk]
+        if j >= 0:
+            ck.nx[kk], ck.ny[kk], ck.nz[kk], ck.d[kk] = _contact_normal(px, py, pz, fpos[j, 0], fpos[j, 1],
+                                                                        fpos[j, 2], ck.sx[kk], ck.sy[kk])
+    best_kind, bg1, bg2 = np.int64(-1), -1, -1
+    best_mv = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0)
+    best_steep = 0.0
+    best_n2 = 0
+    best_n3 = 0
+    n_total = 1 + ng + ng * (ng - 1) // 2
+    a1 = 0
+    a2 = 1
+    for idx in range(n_total):
+        if idx == 0:
+            kind, ga, gb = 0, -1, -1
+        elif idx <= ng:
+            ga = idx - 1
+            kind, gb = (1 if pv.other[ga] >= 0 else 4), -1
+        else:
+            s1 = pv.other[a1] >= 0
+            s2 = pv.other[a2] >= 0
+            if s1 and s2:
+                kind, ga, gb = 2, a1, a2
+            elif s1:
+                kind, ga, gb = 3, a1, a2
+            elif s2:
+                kind, ga, gb = 3, a2, a1
+            else:
+                kind, ga, gb = 5, a1, a2
+            a2 += 1
+            if a2 == ng:
+                a1 += 1
+                a2 = a1 + 1
+        if kind >= 3:
+            continue  # horizontal walls only: these motions do not exist
+        if kind == 0:
+            ok, mv, s = _build(kind, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, cx, cy, cz, px, py, pz, a, tol_steep, s)
+        elif kind == 1:
+            ok, mv, s = _build(kind, pv.x[ga], pv.y[ga], pv.z[ga], 0.0, 0.0, 0.0, cx, cy, cz, px, py, pz, a,
+                               tol_steep, s)
+        else:
+            ok, mv, s = _build(kind, pv.x[ga], pv.y[ga], pv.z[ga], pv.x[gb], pv.y[gb], pv.z[gb], cx, cy, cz,
+                               px, py, pz, a, tol_steep, s)
+        if not ok:
+            continue
+        allowed, mv, steep, n2, n3 = _evaluate(mv, kind, ga, gb, c, a, bscale, nk, ck, fixed, walls, prm, trig,
+                                               best_kind, best_steep)
+        if not allowed:
+            continue
+        if steep < best_steep - tol_steep or (best_kind < 0 and steep < best_steep):
+            best_kind, bg1, bg2, best_mv, best_steep = kind, ga, gb, mv, steep
+            best_n2, best_n3 = n2, n3
+            if kind == 0:
+                break
+    if best_kind >= 0:
+        counters[C_SECOND_ORDER] += best_n2
+        counters[C_TRIAL_STEP] += best_n3
+        if best_mv[8] != 0.0:
+            counters[C_RANDOM_AXIS] += 1
+    return best_kind, bg1, bg2, best_mv, s
+
+
+@_step(inline=True, arrays=True)
+def _rotation_limit(kind, g1, g2, mv, c, nk, ck, pv):
+    """``events.rotation_limit`` for a sphere rolling on one pivot (kind 1) or two (kind 2):
+    the earliest release or bottom-of-arc angle, and which of the two it is ``(lim, ev)``."""
+    cx, cy, cz = c
+    px, py, pz = cx + 0.0, cy + 0.0, cz + 0.0
+    ux, uy, uz = mv[1], mv[2], mv[3]
+    ox, oy, oz = mv[4], mv[5], mv[6]
+    lim = bottom_angle(cx, cy, cz, ox, oy, oz, ux, uy, uz, TWO_PI)
+    if lim < _THETA_EPS:
+        lim = INF
+    lim_ev = EV_BOTTOM
+    s1x, s1y, s1z = pv.x[g1], pv.y[g1], pv.z[g1]
+    s2x = s2y = s2z = 0.0
+    if kind == 2:
+        s2x, s2y, s2z = pv.x[g2], pv.y[g2], pv.z[g2]
+    for kk in range(nk):
+        g = ck.group[kk]
+        if g != g1 and g != g2:
+            continue
+        if pv.other[g] >= 0:
+            tt = height_crossing_angle(px, py, pz, pv.z[g], ox, oy, oz, ux, uy, uz, lim)
+            if _THETA_EPS <= tt < lim:
+                lim, lim_ev = tt, EV_RELEASE
+        if kind == 2:
+            if g == g2:
+                tt = pivot_release_angle(cx, cy, cz, px, py, pz, s1x, s1y, s1z, s2x, s2y, s2z, ux, uy, uz, lim)
+            else:
+                tt = pivot_release_angle(cx, cy, cz, px, py, pz, s2x, s2y, s2z, s1x, s1y, s1z, ux, uy, uz, lim)
+            if _THETA_EPS <= tt < lim:
+                lim, lim_ev = tt, EV_RELEASE
+    return lim, lim_ev
+
+
+@_step(inline=True, arrays=True)
+def _rotation_contacts(mv, g1, g2, c, a, lim, tie_eps, cell, nk, ck, walls, grid, fixed, counters, ties):
+    """``events.rotation_contacts``: the first new contact of the sphere centred at ``c`` rolling
+    by ``mv``, searched a little past the limit angle ``lim`` (a contact reached at the same
+    moment as a release joins the contact set with it), window by window along the arc; the
+    contacts of the kept pivots ``g1``, ``g2`` are not searched. Returns ``(angle, n_ties)``,
+    the ties in ``ties``."""
+    cx, cy, cz = c
+    px, py, pz = cx + 0.0, cy + 0.0, cz + 0.0
+    gi, gf, head, nxt, col_top = grid.gi, grid.gf, grid.head, grid.nxt, grid.col_top
+    fpos, frad = fixed.pos, fixed.rad
+    perx, pery = gi[0, 3] != 0, gi[0, 4] != 0
+    lx, ly = gf[0, 6], gf[0, 7]
+    ux, uy, uz = mv[1], mv[2], mv[3]
+    ox, oy, oz = mv[4], mv[5], mv[6]
+    teps = tie_eps / mv[7]
+    best = INF
+    ntie = np.int64(0)  # not a literal: _consider would be compiled for Literal[int](0) too
+    search = lim + teps
+    for w in range(walls.shape[0]):
+        j = -1 - w
+        kf = -1
+        for kk in range(nk):
+            if ck.other[kk] == j and ck.sx[kk] == 0.0 and ck.sy[kk] == 0.0:
+                kf = kk
+                break
+        if kf >= 0 and (ck.group[kf] == g1 or ck.group[kf] == g2):
+            continue
+        if kf >= 0:
+            tt = plane_recontact_angle(px, py, pz, walls[w, 0], walls[w, 1], walls[w, 2], ox, oy, oz, ux, uy, uz,
+                                       search)
+        else:
+            tt = plane_contact_angle(px, py, pz, a, walls[w, 0], walls[w, 1], walls[w, 2], walls[w, 3], ox, oy, oz,
+                                     ux, uy, uz, search)
+        if tt <= best + teps:
+            best, ntie = _consider(tt, j, 0.0, 0.0, best, teps, ties, ntie)
+    if best < search:
+        search = best
+    # geometry.decompose of p about the axis
+    ddx, ddy, ddz = px - ox, py - oy, pz - oz
+    par = ddx * ux + ddy * uy + ddz * uz
+    q0, q1, q2 = ddx - par * ux, ddy - par * uy, ddz - par * uz
+    w0, w1, w2 = cross(ux, uy, uz, q0, q1, q2)
+    rr = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2)
+    rax = 0.0
+    if rr > rax:
+        rax = rr
+    t0 = 0.0
+    while t0 < search:
+        t1 = search if rax * (search - t0) <= cell else t0 + cell / rax
+        counters[C_WINDOWS] += 1
+        half = 0.5 * (t1 - t0)
+        window = window_angles(t0, half)
+        arc = rr * half + a
+        ncand = 0
+        # every grid level with its own reach, the levels in order (as grid.gather's callers)
+        for lev in range(gi.shape[0]):
+            level = _level(gi, gf, lev)
+            nx, ny, nz, hoff, coff, x0, y0, z0, hx, hy, hz, rmax = level
+            mx, my, mz, xlo, xhi, ylo, yhi, zlo, zhi = arc_window_box(
+                (ox, oy, oz, ux, uy, uz), (par, q0, q1, q2, w0, w1, w2), rr, window, half, a + rmax)
+            # grid.gather over the box, candidates processed in the same order
+            i0, i1, j0, j1, kz0, kz1 = _window_cells(col_top, (xlo, xhi, ylo, yhi, zlo, zhi), level, perx, pery,
+                                                     lx, ly)
+            for kz in range(kz0, kz1 + 1):
+                for jj in range(j0, j1 + 1):
+                    jw, shy = wrap_index(jj, ny, pery, ly)
+                    for ii in range(i0, i1 + 1):
+                        iw, shx = wrap_index(ii, nx, perx, lx)
+                        j = head[hoff + (kz * ny + jw) * nx + iw]
+                        while j >= 0:
+                            ncand += 1
+                            fx, fy, fz = fpos[j, 0] + shx, fpos[j, 1] + shy, fpos[j, 2]
+                            ex, ey, ez = fx - mx, fy - my, fz - mz
+                            bj = frad[j]
+                            lim2 = arc + bj
+                            if ex * ex + ey * ey + ez * ez <= lim2 * lim2:
+                                # reject spheres that do not meet the circle of p at all (no root:
+                                # first_upcrossing gives inf), with a margin far above round-off
+                                fdx, fdy, fdz = fx - ox, fy - oy, fz - oz
+                                fpar = fdx * ux + fdy * uy + fdz * uz
+                                f0, f1, f2 = fdx - fpar * ux, fdy - fpar * uy, fdz - fpar * uz
+                                fr = math.sqrt(f0 * f0 + f1 * f1 + f2 * f2)
+                                dpar = par - fpar
+                                dr = rr - fr
+                                touchd = a + bj
+                                if dpar * dpar + dr * dr <= touchd * touchd * (1.0 + 1e-9) + 1e-12 * (
+                                        rr * rr + fr * fr + dpar * dpar):
+                                    kf = -1
+                                    for kk in range(nk):
+                                        if ck.other[kk] == j and ck.sx[kk] == shx and ck.sy[kk] == shy:
+                                            kf = kk
+                                            break
+                                    if not (kf >= 0 and (ck.group[kf] == g1 or ck.group[kf] == g2)):
+                                        if kf >= 0:
+                                            tt = sphere_recontact_angle(px, py, pz, fx, fy, fz, ox, oy, oz, ux, uy,
+                                                                        uz, search)
+                                        else:
+                                            tt = sphere_contact_angle(px, py, pz, fx, fy, fz, a + bj, ox, oy, oz, ux,
+                                                                      uy, uz, search)
+                                        if tt <= best + teps:
+                                            best, ntie = _consider(tt, np.int64(j), shx, shy, best, teps, ties, ntie)
+                            j = nxt[j]
+        counters[C_CANDIDATES] += ncand
+        if best < search:
+            search = best
+        t0 = t1
+    return best, ntie
+
+
+@_step(inline=True, arrays=True)
+def _fall_contacts(mv, c, a, tie_eps, cell, nk, ck, walls, grid, fixed, counters, ties):
+    """``events.translation_contacts``: the first new contact of the sphere centred at ``c``
+    falling along ``mv``, window by window down the fall line. Returns ``(status, distance,
+    n_ties)``; status ``ST_FELL_OUT`` when nothing lies below."""
+    cx, cy, cz = c
+    px, py, pz = cx + 0.0, cy + 0.0, cz + 0.0
+    gi, gf, head, nxt, col_top = grid.gi, grid.gf, grid.head, grid.nxt, grid.col_top
+    fpos, frad = fixed.pos, fixed.rad
+    perx, pery = gi[0, 3] != 0, gi[0, 4] != 0
+    lx, ly = gf[0, 6], gf[0, 7]
+    vx, vy, vz = mv[1], mv[2], mv[3]
+    best = INF
+    ntie = np.int64(0)  # not a literal: _consider would be compiled for Literal[int](0) too
+    for w in range(walls.shape[0]):
+        j = -1 - w
+        kf = -1
+        for kk in range(nk):
+            if ck.other[kk] == j and ck.sx[kk] == 0.0 and ck.sy[kk] == 0.0:
+                kf = kk
+                break
+        if kf >= 0:
+            continue
+        tt = plane_contact_distance(px, py, pz, a, walls[w, 0], walls[w, 1], walls[w, 2], walls[w, 3], vx, vy, vz)
+        if tt <= best + tie_eps:
+            best, ntie = _consider(tt, j, 0.0, 0.0, best, tie_eps, ties, ntie)
+    search = min(INF, best)
+    if not math.isfinite(search) and vz < 0.0:
+        zmin = INF
+        if pz - a < zmin:
+            zmin = pz - a
+        search = max(0.0, depth_below(gf, zmin) / -vz)
+    if not math.isfinite(search):
+        return ST_FELL_OUT, best, ntie
+    t0 = 0.0
+    while t0 < search:
+        t1 = min(search, t0 + cell)
+        counters[C_WINDOWS] += 1
+        xa, ya, za = px + t0 * vx, py + t0 * vy, pz + t0 * vz
+        xb, yb, zb = px + t1 * vx, py + t1 * vy, pz + t1 * vz
+        seg = t1 - t0
+        ncand = 0
+        for lev in range(gi.shape[0]):
+            level = _level(gi, gf, lev)
+            nx, ny, nz, hoff, coff, x0, y0, z0, hx, hy, hz, rmax = level
+            reach = a + rmax
+            i0, i1, j0, j1, kz0, kz1 = _window_cells(
+                col_top, (min(xa, xb) - reach, max(xa, xb) + reach, min(ya, yb) - reach, max(ya, yb) + reach,
+                          min(za, zb) - reach, max(za, zb) + reach), level, perx, pery, lx, ly)
+            for kz in range(kz0, kz1 + 1):
+                for jj in range(j0, j1 + 1):
+                    jw, shy = wrap_index(jj, ny, pery, ly)
+                    for ii in range(i0, i1 + 1):
+                        iw, shx = wrap_index(ii, nx, perx, lx)
+                        j = head[hoff + (kz * ny + jw) * nx + iw]
+                        while j >= 0:
+                            ncand += 1
+                            fx, fy, fz = fpos[j, 0] + shx, fpos[j, 1] + shy, fpos[j, 2]
+                            ex, ey, ez = fx - xa, fy - ya, fz - za
+                            along = ex * vx + ey * vy + ez * vz
+                            if along < 0.0:
+                                along = 0.0
+                            elif along > seg:
+                                along = seg
+                            ex, ey, ez = ex - along * vx, ey - along * vy, ez - along * vz
+                            bj = frad[j]
+                            lim2 = a + bj
+                            if ex * ex + ey * ey + ez * ez <= lim2 * lim2:
+                                kf = -1
+                                for kk in range(nk):
+                                    if ck.other[kk] == j and ck.sx[kk] == shx and ck.sy[kk] == shy:
+                                        kf = kk
+                                        break
+                                if kf < 0:
+                                    tt = sphere_contact_distance(px, py, pz, fx, fy, fz, a + bj, vx, vy, vz)
+                                    if tt <= best + tie_eps:
+                                        best, ntie = _consider(tt, np.int64(j), shx, shy, best, tie_eps, ties, ntie)
+                            j = nxt[j]
+        counters[C_CANDIDATES] += ncand
+        if best < search:
+            search = best
+        t0 = t1
+    return ST_OK, best, ntie
+
+
+@_step(inline=True, arrays=True)
+def _new_contacts(c, a, nk, ntie, ev, step, prm, walls, fixed, counters, ck, ties):
+    """The contact set after a motion ended at ``c``: the old contacts still within the touch
+    tolerance, then the ``ntie`` tied new ones that touch (or that ended the motion). Returns
+    ``(status, nk)``."""
+    fpos, frad = fixed.pos, fixed.rad
+    cx, cy, cz = c
+    px, py, pz = cx + 0.0, cy + 0.0, cz + 0.0
+    n_new = 0
+    lim_touch = prm.tol_touch * a
+    for kk in range(nk):
+        j = ck.other[kk]
+        if j >= 0:
+            gap = _gap_sphere(px, py, pz, fpos[j, 0] + ck.sx[kk], fpos[j, 1] + ck.sy[kk], fpos[j, 2], a, frad[j])
+        else:
+            w = -1 - j
+            gap = walls[w, 0] * px + walls[w, 1] * py + walls[w, 2] * pz - walls[w, 3] - a
+        if gap <= lim_touch:
+            ck.other[n_new], ck.sx[n_new], ck.sy[n_new] = j, ck.sx[kk], ck.sy[kk]
+            n_new += 1
+    nk = n_new
+    n_old = nk
+    for qq in range(ntie):
+        if nk >= ck.other.shape[0]:
+            return ST_TOO_MANY_CONTACTS, nk
+        j = int(ties[qq, 0])
+        tsx, tsy = ties[qq, 1], ties[qq, 2]
+        # a contact that opened and closes again within the motion is still in the list (its
+        # gap is within the touch tolerance): record it once
+        dup = False
+        for kk in range(n_old):
+            if ck.other[kk] == j and ck.sx[kk] == tsx and ck.sy[kk] == tsy:
+                dup = True
+        if dup:
+            continue
+        ck.other[nk], ck.sx[nk], ck.sy[nk] = j, tsx, tsy
+        if j >= 0:
+            gap = _gap_sphere(px, py, pz, fpos[j, 0] + tsx, fpos[j, 1] + tsy, fpos[j, 2], a, frad[j])
+        else:
+            w = -1 - j
+            gap = walls[w, 0] * px + walls[w, 1] * py + walls[w, 2] * pz - walls[w, 3] - a
+        if gap < -prm.overlap_bound * a:
+            counters[C_OVERLAP] += 1
+        if gap <= lim_touch or (ev == EV_CONTACT and ties[qq, 3] == step):
+            nk += 1
+    return ST_OK, nk
+
+
+@_step(arrays=True)
+def _freeze(k, t, scale, a, c, nk, ck, grid, fixed, bodies, log):
+    """Freeze body ``k`` (template ``t``, radius ``a``) at ``c`` with its ``nk`` contacts:
+    classify the resting state, store the sphere (wrapped into the periodic cell) in the grid and
+    the body's contacts. Returns a status; on a full buffer the counters are restored."""
+    counters, saved = log.counters, log.saved
+    gi, gf, head, nxt, col_top = grid.gi, grid.gf, grid.head, grid.nxt, grid.col_top
+    fpos, frad, nfix = fixed.pos, fixed.rad, fixed.n
+    perx, pery = gi[0, 3] != 0, gi[0, 4] != 0
+    lx, ly = gf[0, 6], gf[0, 7]
+    cx, cy, cz = c
+    px, py, pz = cx + 0.0, cy + 0.0, cz + 0.0
+    ng = 0
+    n_sphere_pivots = 0
+    for kk in range(nk):
+        found = False
+        for q in range(kk):
+            if ck.other[q] == ck.other[kk] and ck.sx[q] == ck.sx[kk] and ck.sy[q] == ck.sy[kk]:
+                found = True
+                break
+        if not found:
+            ng += 1
+            if ck.other[kk] >= 0:
+                n_sphere_pivots += 1
+    if n_sphere_pivots == 0:
+        counters[C_FLOOR_ONLY] += 1
+    elif ng == n_sphere_pivots and ng == 1:
+        counters[C_HANG_ONE] += 1
+    elif ng == n_sphere_pivots and ng == 2:
+        counters[C_HANG_TWO] += 1
+    n0 = nfix[0]
+    lev = level_of(gf, a)
+    nx, ny, nz, hoff, coff, x0, y0, z0, hx, hy, hz, rmax = _level(gi, gf, lev)
+    izf = int(math.floor((pz - z0) / hz))
+    if izf < 0:
+        izf = 0
+    if izf >= nz:
+        nfix[1] = lev
+        _copy(counters, saved)
+        return ST_GRID_FULL
+    co = bodies.contact_off[k]
+    if co + nk > bodies.contact_other.shape[0]:
+        _copy(counters, saved)
+        return ST_CONTACTS_FULL
+    # wrap into the periodic cell: the centre of mass first, the sphere with it
+    shx = 0.0
+    shy = 0.0
+    if perx:
+        shx = -math.floor(cx / lx) * lx
+    if pery:
+        shy = -math.floor(cy / ly) * ly
+    x = px + shx
+    y = py + shy
+    if perx:
+        x -= math.floor(x / lx) * lx
+    if pery:
+        y -= math.floor(y / ly) * ly
+    fpos[n0, 0], fpos[n0, 1], fpos[n0, 2] = x, y, pz
+    frad[n0] = a
+    # grid.insert
+    ix = _cell(x, x0, hx, nx, perx)
+    iy = _cell(y, y0, hy, ny, pery)
+    col = iy * nx + ix
+    cidx = hoff + izf * nx * ny + col
+    nxt[n0] = head[cidx]
+    head[cidx] = n0
+    top = pz + a
+    if top > col_top[coff + col]:
+        col_top[coff + col] = top
+    if a > gf[lev, 8]:
+        gf[lev, 8] = a
+    nfix[0] = n0 + 1
+    if bodies.tpl.shape[0] > 0:
+        bodies.tpl[k] = t
+    if bodies.scale.shape[0] > 0:
+        bodies.scale[k] = scale
+    for kk in range(nk):
+        bodies.contact_other[co + kk] = ck.other[kk]
+    bodies.contact_off[k + 1] = co + nk
+    return ST_OK
+
+
+# ------------------------------------------------------------------------- the loop
+# Compiled without the runtime's reference counting (``_nrt=False``, as every helper above;
+# nothing here allocates, the caller does): with it, every helper that is handed an array costs
+# an atomic increment and decrement per array and call.
+@njit(cache=True, nogil=True, error_model="numpy", _nrt=False)
+def run_spheres(k0, k1, seed, prm, tpl, box, drops, grid, fixed, bodies, log, ck, pv, ties):
+    """Deposit single-sphere bodies ``k0 .. k1-1`` (see the module docstring): draw, place,
+    descend event by event (select a motion, find the event that ends it, apply it, update the
+    contacts) until no motion is allowed, freeze. The arguments are the records of
+    :mod:`sdbd._kernels.state` (``bodies`` a :class:`SphereBodies`) and the work buffers: the
+    contact list ``ck`` (:class:`SphereContacts`), its pivots ``pv`` (:class:`SpherePivots`) and
+    the tie list ``ties`` (rows ``(party, sx, sy, t)``). Returns ``(status, k)`` like
+    ``loop.run``."""
+    counters = log.counters
+    walls = box.walls
+    sin_trial, cos_trial = sincos(prm.trial)
+    trig = (cos_trial, sin_trial)
+    cell = search_cell(grid.gf)
     for k in range(k0, k1):
-        _copy(saved, counters)
+        _copy(log.saved, counters)
         attempt = np.int64(0)  # not a literal 0: numba would compile stream_state for Literal[int](0) too
         while True:
             s = stream_state(seed, k, attempt)
-            # loop._draw_body
-            s, u = next_uniform(s)
-            t = 0
-            while t < ntpl - 1 and u >= tpl_cum[t]:
-                t += 1
-            skind = tpl_size_kind[t]
-            spar = tpl_size_par[t]
-            scale = 1.0
-            if skind == 1:
-                s, u = next_uniform(s)
-                scale = 1.0 + spar * (2.0 * u - 1.0)
-            elif skind == 2:
-                while True:
-                    s, u1 = next_uniform(s)
-                    s, u2 = next_uniform(s)
-                    z = math.sqrt(-2.0 * math.log(1.0 - u1)) * math.cos(2.0 * math.pi * u2)
-                    if abs(z) <= 4.0:
-                        break
-                scale = math.exp(spar * z)
-            # rng.random_quaternion: three draws, the orientation of a sphere is not needed
-            s = s + _GOLDEN
-            s = s + _GOLDEN
-            s = s + _GOLDEN
-            gxy = given_xy.shape[0] > k and attempt == 0
-            a = tpl_rad[t] * scale
-            margin = margin0 * scale * tpl_bound[t]
-            ok = False
-            cx = cy = cz = 0.0
-            for tries in range(100000):
-                # loop._place with one sphere at the body origin
-                s, u = next_uniform(s)
-                cx = region[0] + (region[1] - region[0]) * u
-                s, u = next_uniform(s)
-                cy = region[2] + (region[3] - region[2]) * u
-                nan_g = True
-                if gxy:
-                    gx, gy = given_xy[k, 0], given_xy[k, 1]
-                    if not math.isnan(gx):
-                        cx, cy = gx, gy
-                        nan_g = False
-                px, py = cx + 0.0, cy + 0.0
-                ok = True
-                if region[4] > 0.0:
-                    if math.hypot(px - region[5], py - region[6]) + a > region[7]:
-                        ok = False
-                if ok:
-                    top = -np.inf
-                    for lev in range(nlev):
-                        nx, ny, nz, hoff, coff, x0, y0, z0, hx, hy, hz, rmax = _level(gi, gf, lev)
-                        reach = a + rmax
-                        i0, i1 = _axis_range(px - reach, px + reach, x0, hx, nx, perx)
-                        j0, j1 = _axis_range(py - reach, py + reach, y0, hy, ny, pery)
-                        t_lev = columns_max(col_top, coff, i0, i1, j0, j1, nx, ny, perx, pery, lx, ly)
-                        if t_lev > top:
-                            top = t_lev
-                    cz = -INF
-                    need = top + a + margin - 0.0
-                    if need > cz:
-                        cz = need
-                    for w in range(nw):
-                        mz = walls[w, 2]
-                        if mz > 1e-12:
-                            need = (walls[w, 3] + a + margin - walls[w, 0] * px - walls[w, 1] * py) / mz - 0.0
-                            if need > cz:
-                                cz = need
-                    if not math.isfinite(cz):
-                        cz = gf[0, 2]
-                    break
-                if not nan_g:
-                    break
-                # a new orientation (three draws) and another position
-                s = s + _GOLDEN
-                s = s + _GOLDEN
-                s = s + _GOLDEN
+            s, t, scale = _draw(s, tpl)
+            a = tpl.rad[t] * scale
+            margin = prm.margin * scale * tpl.bound[t]
+            ok, s, cx, cy, cz = _place(s, k, attempt, a, margin, box, drops, grid)
             if not ok:
                 return ST_NO_FIT, k
-            if nfix[0] + 1 > fpos.shape[0]:
-                _copy(counters, saved)
+            if fixed.n[0] + 1 > fixed.pos.shape[0]:
+                _copy(counters, log.saved)
                 return ST_SPHERES_FULL, k
-            # the body's centre of mass c and its sphere's centre p (equal but for signed zeros)
-            px, py, pz = cx + 0.0, cy + 0.0, cz + 0.0
-            bscale = scale * tpl_bound[t]
-            touch = tol_touch
-            theta_eps = 1e-7
-            nk = 0
+            bscale = scale * tpl.bound[t]
+            # not literals: numba would compile each helper a second time for Literal[int](0) / (-1)
+            nk = np.int64(0)
             events = 0
             guard = False
             while True:
-                # loop._group
-                ng = 0
-                for kk in range(nk):
-                    found = -1
-                    for g in range(ng):
-                        if g_other[g] == ck_other[kk] and g_sx[g] == ck_sx[kk] and g_sy[g] == ck_sy[kk]:
-                            found = g
-                            break
-                    if found < 0:
-                        j = ck_other[kk]
-                        g_other[ng], g_sx[ng], g_sy[ng] = j, ck_sx[kk], ck_sy[kk]
-                        if j >= 0:
-                            g_x[ng], g_y[ng], g_z[ng] = fpos[j, 0] + ck_sx[kk], fpos[j, 1] + ck_sy[kk], fpos[j, 2]
-                        found = ng
-                        ng += 1
-                    ck_group[kk] = found
-                if sticky_wall >= 0:
+                ng = _group(ck, nk, pv, fixed.pos)
+                if prm.sticky_wall >= 0:
                     sticky = False
                     for kk in range(nk):
-                        if ck_other[kk] == -1 - sticky_wall:
+                        if ck.other[kk] == -1 - prm.sticky_wall:
                             sticky = True
                     if sticky:
                         counters[C_STICKY] += 1
                         break
-                # ---------------------------------------------------- motion.select
-                for kk in range(nk):
-                    j = ck_other[kk]
-                    if j >= 0:
-                        ck_nx[kk], ck_ny[kk], ck_nz[kk], ck_d[kk] = _contact_normal(
-                            px, py, pz, fpos[j, 0], fpos[j, 1], fpos[j, 2], ck_sx[kk], ck_sy[kk])
-                best_kind, bg1, bg2 = -1, -1, -1
-                best_mv = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0)
-                best_steep = 0.0
-                best_n2 = 0
-                best_n3 = 0
-                n_total = 1 + ng + ng * (ng - 1) // 2
-                a1 = 0
-                a2 = 1
-                for idx in range(n_total):
-                    if idx == 0:
-                        kind, ga, gb = 0, -1, -1
-                    elif idx <= ng:
-                        ga = idx - 1
-                        kind, gb = (1 if g_other[ga] >= 0 else 4), -1
-                    else:
-                        s1 = g_other[a1] >= 0
-                        s2 = g_other[a2] >= 0
-                        if s1 and s2:
-                            kind, ga, gb = 2, a1, a2
-                        elif s1:
-                            kind, ga, gb = 3, a1, a2
-                        elif s2:
-                            kind, ga, gb = 3, a2, a1
-                        else:
-                            kind, ga, gb = 5, a1, a2
-                        a2 += 1
-                        if a2 == ng:
-                            a1 += 1
-                            a2 = a1 + 1
-                    if kind >= 3:
-                        continue  # horizontal walls only: these motions do not exist
-                    if kind == 0:
-                        ok, mv, s = _build(0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, cx, cy, cz, px, py, pz, a, tol_steep, s)
-                    elif kind == 1:
-                        ok, mv, s = _build(1, g_x[ga], g_y[ga], g_z[ga], 0.0, 0.0, 0.0, cx, cy, cz, px, py, pz, a,
-                                           tol_steep, s)
-                    else:
-                        ok, mv, s = _build(2, g_x[ga], g_y[ga], g_z[ga], g_x[gb], g_y[gb], g_z[gb], cx, cy, cz,
-                                           px, py, pz, a, tol_steep, s)
-                    if not ok:
-                        continue
-                    # motion.evaluate; a motion drawn from the stream (a tie of equally steep axes
-                    # or senses) that a contact blocks is retried with the other equally steep
-                    # choices in a fixed order (motion.select)
-                    n_alt = 1
-                    if mv[8] != 0.0:
-                        n_alt = 8 if kind == 1 else 2
-                    mv0 = mv
-                    allowed = False
-                    steep = 0.0
-                    n2 = 0
-                    n3 = 0
-                    for k_alt in range(n_alt):
-                        if k_alt > 0:
-                            if kind == 1:
-                                ang = k_alt * (2.0 * math.pi / n_alt)
-                                ca, sa = math.cos(ang), math.sin(ang)
-                                mv = (1.0, mv0[1] * ca - mv0[2] * sa, mv0[1] * sa + mv0[2] * ca, 0.0, mv0[4], mv0[5],
-                                      mv0[6], mv0[7], 1.0)
-                            else:
-                                mv = (1.0, -mv0[1], -mv0[2], -mv0[3], mv0[4], mv0[5], mv0[6], mv0[7], 1.0)
-                        vx, vy, vz, ax, ay, az = _vel(mv, cx, cy, cz)
-                        vn = math.sqrt(vx * vx + vy * vy + vz * vz)
-                        n2 = 0
-                        n3 = 0
-                        allowed = True
-                        if vz < -tol_steep:
-                            steep = vz / vn
-                        elif vz <= tol_steep:
-                            sc = mv[7] if mv[0] != 0.0 else bscale
-                            if az * sc < -tol_steep:
-                                steep = -1e-300
-                                n2 += 1
-                            else:
-                                allowed = False
-                        else:
-                            allowed = False
-                        if not allowed:
-                            continue
-                        # a motion that cannot replace the best one needs no contact tests (a drawn
-                        # one does: whether it is blocked decides whether the others are tried)
-                        if n_alt == 1 and not (steep < best_steep - tol_steep or
-                                               (best_kind < 0 and steep < best_steep)):
-                            allowed = False
-                            break
-                        step = trial if mv[0] != 0.0 else trial * bscale
-                        # the sphere is the body: p = c (both moved by the same arithmetic), so its
-                        # velocity and acceleration are those of c
-                        pvx, pvy, pvz, pax, pay, paz = vx, vy, vz, ax, ay, az
-                        for kk in range(nk):
-                            g = ck_group[kk]
-                            if g == ga or g == gb:
-                                continue
-                            j = ck_other[kk]
-                            if j >= 0:
-                                r1, r2 = _rates_sphere(mv, ck_nx[kk], ck_ny[kk], ck_nz[kk], ck_d[kk], bscale,
-                                                       pvx, pvy, pvz, pax, pay, paz)
-                            else:
-                                w = -1 - j
-                                r1, r2 = _rates_wall(mv, walls[w, 0], walls[w, 1], walls[w, 2], bscale,
-                                                     pvx, pvy, pvz, pax, pay, paz)
-                            if r1 > tol_rate:
-                                continue
-                            if r1 < -tol_rate:
-                                allowed = False
-                                break
-                            if r2 > tol_rate:
-                                n2 += 1
-                                continue
-                            if r2 < -tol_rate:
-                                allowed = False
-                                break
-                            x, y, z = _disp(mv, step, cos_trial, sin_trial, px, py, pz)
-                            if j >= 0:
-                                qx, qy, qz = fpos[j, 0] + ck_sx[kk], fpos[j, 1] + ck_sy[kk], fpos[j, 2]
-                                before = _gap_sphere(px, py, pz, qx, qy, qz, a, frad[j])
-                                after = _gap_sphere(x, y, z, qx, qy, qz, a, frad[j])
-                            else:
-                                w = -1 - j
-                                before = walls[w, 0] * px + walls[w, 1] * py + walls[w, 2] * pz - walls[w, 3] - a
-                                after = walls[w, 0] * x + walls[w, 1] * y + walls[w, 2] * z - walls[w, 3] - a
-                            if after > before:
-                                n3 += 1
-                                continue
-                            allowed = False
-                            break
-                        if allowed:
-                            break
-                    if not allowed:
-                        continue
-                    if allowed and (steep < best_steep - tol_steep or (best_kind < 0 and steep < best_steep)):
-                        best_kind, bg1, bg2, best_mv, best_steep = kind, ga, gb, mv, steep
-                        best_n2, best_n3 = n2, n3
-                        if kind == 0:
-                            break
-                if best_kind >= 0:
-                    counters[C_SECOND_ORDER] += best_n2
-                    counters[C_TRIAL_STEP] += best_n3
-                    if best_mv[8] != 0.0:
-                        counters[C_RANDOM_AXIS] += 1
-                kind, g1, g2, mv = best_kind, bg1, bg2, best_mv
-                # ------------------------------------------------------------- events
+                kind, g1, g2, mv, s = _select(s, (cx, cy, cz), a, bscale, nk, ng, ck, pv, fixed, walls, prm, trig,
+                                              counters)
                 if kind < 0:
                     break
-                if events >= max_events:
+                if events >= prm.max_events:
                     guard = True
                     break
                 events += 1
                 counters[C_EVENTS] += 1
-                tie_eps = 4.0 * touch * bscale
-                ntie = 0
+                tie_eps = 4.0 * prm.tol_touch * bscale
                 if mv[0] != 0.0:
-                    ux, uy, uz = mv[1], mv[2], mv[3]
-                    ox, oy, oz = mv[4], mv[5], mv[6]
-                    # events.rotation_limit (kinds 1 and 2)
-                    lim = bottom_angle(cx, cy, cz, ox, oy, oz, ux, uy, uz, TWO_PI)
-                    if lim < theta_eps:
-                        lim = INF
-                    lim_ev = EV_BOTTOM
-                    s1x, s1y, s1z = g_x[g1], g_y[g1], g_z[g1]
-                    s2x = s2y = s2z = 0.0
-                    if kind == 2:
-                        s2x, s2y, s2z = g_x[g2], g_y[g2], g_z[g2]
-                    for kk in range(nk):
-                        g = ck_group[kk]
-                        if g != g1 and g != g2:
-                            continue
-                        if g_other[g] >= 0:
-                            tt = height_crossing_angle(px, py, pz, g_z[g], ox, oy, oz, ux, uy, uz, lim)
-                            if theta_eps <= tt < lim:
-                                lim, lim_ev = tt, EV_RELEASE
-                        if kind == 2:
-                            if g == g2:
-                                tt = pivot_release_angle(cx, cy, cz, px, py, pz, s1x, s1y, s1z, s2x, s2y, s2z,
-                                                         ux, uy, uz, lim)
-                            else:
-                                tt = pivot_release_angle(cx, cy, cz, px, py, pz, s2x, s2y, s2z, s1x, s1y, s1z,
-                                                         ux, uy, uz, lim)
-                            if theta_eps <= tt < lim:
-                                lim, lim_ev = tt, EV_RELEASE
-                    # events.rotation_contacts, searched a little past the limit event (a contact
-                    # reached at the same moment as a release joins the contact set with it)
-                    teps = tie_eps / mv[7]
-                    best = INF
-                    search = lim + teps
-                    for w in range(nw):
-                        j = -1 - w
-                        kf = -1
-                        for kk in range(nk):
-                            if ck_other[kk] == j and ck_sx[kk] == 0.0 and ck_sy[kk] == 0.0:
-                                kf = kk
-                                break
-                        if kf >= 0 and (ck_group[kf] == g1 or ck_group[kf] == g2):
-                            continue
-                        if kf >= 0:
-                            tt = plane_recontact_angle(px, py, pz, walls[w, 0], walls[w, 1], walls[w, 2],
-                                                       ox, oy, oz, ux, uy, uz, search)
-                        else:
-                            tt = plane_contact_angle(px, py, pz, a, walls[w, 0], walls[w, 1], walls[w, 2],
-                                                     walls[w, 3], ox, oy, oz, ux, uy, uz, search)
-                        if tt <= best + teps:
-                            best, ntie = _consider(tt, j, 0.0, 0.0, best, teps, ties, ntie)
-                    if best < search:
-                        search = best
-                    # geometry.decompose of p about the axis
-                    ddx, ddy, ddz = px - ox, py - oy, pz - oz
-                    par = ddx * ux + ddy * uy + ddz * uz
-                    q0, q1, q2 = ddx - par * ux, ddy - par * uy, ddz - par * uz
-                    w0, w1, w2 = cross(ux, uy, uz, q0, q1, q2)
-                    rr = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2)
-                    rax = 0.0
-                    if rr > rax:
-                        rax = rr
-                    t0 = 0.0
-                    while t0 < search:
-                        t1 = search if rax * (search - t0) <= cell else t0 + cell / rax
-                        counters[C_WINDOWS] += 1
-                        half = 0.5 * (t1 - t0)
-                        cm, sm, ch, sh = window_angles(t0, half)
-                        arc = rr * half + a
-                        ncand = 0
-                        # every grid level with its own reach, the levels in order (as grid.gather's callers)
-                        for lev in range(nlev):
-                            nx, ny, nz, hoff, coff, x0, y0, z0, hx, hy, hz, rmax = _level(gi, gf, lev)
-                            mx, my, mz, xlo, xhi, ylo, yhi, zlo, zhi = arc_window_box(
-                                (ox, oy, oz, ux, uy, uz), (par, q0, q1, q2, w0, w1, w2), rr, (cm, sm, ch, sh), half,
-                                a + rmax)
-                            # grid.gather over the box, candidates processed in the same order
-                            i0, i1, j0, j1, kz0, kz1 = _window_cells(col_top, xlo, xhi, ylo, yhi, zlo, zhi, nx, ny,
-                                                                     nz, coff, x0, y0, z0, hx, hy, hz, perx, pery,
-                                                                     lx, ly)
-                            for kz in range(kz0, kz1 + 1):
-                                for jj in range(j0, j1 + 1):
-                                    jw, shy = wrap_index(jj, ny, pery, ly)
-                                    for ii in range(i0, i1 + 1):
-                                        iw, shx = wrap_index(ii, nx, perx, lx)
-                                        j = head[hoff + (kz * ny + jw) * nx + iw]
-                                        while j >= 0:
-                                            ncand += 1
-                                            fx, fy, fz = fpos[j, 0] + shx, fpos[j, 1] + shy, fpos[j, 2]
-                                            ex, ey, ez = fx - mx, fy - my, fz - mz
-                                            bj = frad[j]
-                                            lim2 = arc + bj
-                                            if ex * ex + ey * ey + ez * ez <= lim2 * lim2:
-                                                # reject spheres that do not meet the circle of p at all
-                                                # (no root: first_upcrossing gives inf), with a margin far
-                                                # above round-off
-                                                fdx, fdy, fdz = fx - ox, fy - oy, fz - oz
-                                                fpar = fdx * ux + fdy * uy + fdz * uz
-                                                f0, f1, f2 = fdx - fpar * ux, fdy - fpar * uy, fdz - fpar * uz
-                                                fr = math.sqrt(f0 * f0 + f1 * f1 + f2 * f2)
-                                                dpar = par - fpar
-                                                dr = rr - fr
-                                                touchd = a + bj
-                                                if dpar * dpar + dr * dr <= touchd * touchd * (1.0 + 1e-9) + 1e-12 * (
-                                                        rr * rr + fr * fr + dpar * dpar):
-                                                    kf = -1
-                                                    for kk in range(nk):
-                                                        if ck_other[kk] == j and ck_sx[kk] == shx and ck_sy[kk] == shy:
-                                                            kf = kk
-                                                            break
-                                                    if not (kf >= 0 and (ck_group[kf] == g1 or ck_group[kf] == g2)):
-                                                        if kf >= 0:
-                                                            tt = sphere_recontact_angle(px, py, pz, fx, fy, fz, ox, oy,
-                                                                                        oz, ux, uy, uz, search)
-                                                        else:
-                                                            tt = sphere_contact_angle(px, py, pz, fx, fy, fz, a + bj,
-                                                                                      ox, oy, oz, ux, uy, uz, search)
-                                                        if tt <= best + teps:
-                                                            best, ntie = _consider(tt, j, shx, shy, best, teps, ties,
-                                                                                   ntie)
-                                            j = nxt[j]
-                        counters[C_CANDIDATES] += ncand
-                        if best < search:
-                            search = best
-                        t0 = t1
-                    step = best
+                    lim, lim_ev = _rotation_limit(kind, g1, g2, mv, (cx, cy, cz), nk, ck, pv)
+                    step, ntie = _rotation_contacts(mv, g1, g2, (cx, cy, cz), a, lim, tie_eps, cell, nk, ck, walls,
+                                                    grid, fixed, counters, ties)
                     if step <= lim:
                         ev = EV_CONTACT
                     else:
@@ -721,217 +1001,45 @@ def _run_spheres(k0, k1, seed, iparams, fparams, tpl_rad, tpl_cum, tpl_size_kind
                         if not math.isfinite(step):
                             step = TWO_PI
                 else:
-                    # events.translation_contacts (free fall)
-                    vx, vy, vz = mv[1], mv[2], mv[3]
-                    best = INF
-                    for w in range(nw):
-                        j = -1 - w
-                        kf = -1
-                        for kk in range(nk):
-                            if ck_other[kk] == j and ck_sx[kk] == 0.0 and ck_sy[kk] == 0.0:
-                                kf = kk
-                                break
-                        if kf >= 0:
-                            continue
-                        tt = plane_contact_distance(px, py, pz, a, walls[w, 0], walls[w, 1], walls[w, 2], walls[w, 3],
-                                                    vx, vy, vz)
-                        if tt <= best + tie_eps:
-                            best, ntie = _consider(tt, j, 0.0, 0.0, best, tie_eps, ties, ntie)
-                    search = min(INF, best)
-                    if not math.isfinite(search) and vz < 0.0:
-                        zmin = INF
-                        if pz - a < zmin:
-                            zmin = pz - a
-                        search = max(0.0, depth_below(gf, zmin) / -vz)
-                    if not math.isfinite(search):
-                        return ST_FELL_OUT, k
-                    t0 = 0.0
-                    while t0 < search:
-                        t1 = min(search, t0 + cell)
-                        counters[C_WINDOWS] += 1
-                        xa, ya, za = px + t0 * vx, py + t0 * vy, pz + t0 * vz
-                        xb, yb, zb = px + t1 * vx, py + t1 * vy, pz + t1 * vz
-                        seg = t1 - t0
-                        ncand = 0
-                        for lev in range(nlev):
-                            nx, ny, nz, hoff, coff, x0, y0, z0, hx, hy, hz, rmax = _level(gi, gf, lev)
-                            reach = a + rmax
-                            i0, i1, j0, j1, kz0, kz1 = _window_cells(
-                                col_top, min(xa, xb) - reach, max(xa, xb) + reach, min(ya, yb) - reach,
-                                max(ya, yb) + reach, min(za, zb) - reach, max(za, zb) + reach, nx, ny, nz, coff, x0,
-                                y0, z0, hx, hy, hz, perx, pery, lx, ly)
-                            for kz in range(kz0, kz1 + 1):
-                                for jj in range(j0, j1 + 1):
-                                    jw, shy = wrap_index(jj, ny, pery, ly)
-                                    for ii in range(i0, i1 + 1):
-                                        iw, shx = wrap_index(ii, nx, perx, lx)
-                                        j = head[hoff + (kz * ny + jw) * nx + iw]
-                                        while j >= 0:
-                                            ncand += 1
-                                            fx, fy, fz = fpos[j, 0] + shx, fpos[j, 1] + shy, fpos[j, 2]
-                                            ex, ey, ez = fx - xa, fy - ya, fz - za
-                                            along = ex * vx + ey * vy + ez * vz
-                                            if along < 0.0:
-                                                along = 0.0
-                                            elif along > seg:
-                                                along = seg
-                                            ex, ey, ez = ex - along * vx, ey - along * vy, ez - along * vz
-                                            bj = frad[j]
-                                            lim2 = a + bj
-                                            if ex * ex + ey * ey + ez * ez <= lim2 * lim2:
-                                                kf = -1
-                                                for kk in range(nk):
-                                                    if ck_other[kk] == j and ck_sx[kk] == shx and ck_sy[kk] == shy:
-                                                        kf = kk
-                                                        break
-                                                if kf < 0:
-                                                    tt = sphere_contact_distance(px, py, pz, fx, fy, fz, a + bj, vx, vy, vz)
-                                                    if tt <= best + tie_eps:
-                                                        best, ntie = _consider(tt, j, shx, shy, best, tie_eps, ties, ntie)
-                                            j = nxt[j]
-                        counters[C_CANDIDATES] += ncand
-                        if best < search:
-                            search = best
-                        t0 = t1
-                    step = best
+                    status, step, ntie = _fall_contacts(mv, (cx, cy, cz), a, tie_eps, cell, nk, ck, walls, grid, fixed,
+                                                        counters, ties)
+                    if status != ST_OK:
+                        return status, k
                     if not math.isfinite(step):
                         return ST_FELL_OUT, k
                     ev = EV_CONTACT
                 # loop._apply (one cos/sin for both points: the same values _disp computes)
                 if mv[0] == 0.0:
                     cx, cy, cz = cx + step * mv[1], cy + step * mv[2], cz + step * mv[3]
-                    px, py, pz = cx + 0.0, cy + 0.0, cz + 0.0
                 else:
                     sn, cs = sincos(step)
                     cx, cy, cz = rotate_point(cx, cy, cz, mv[4], mv[5], mv[6], mv[1], mv[2], mv[3], cs, sn)
-                    px, py, pz = cx + 0.0, cy + 0.0, cz + 0.0
                 if ev == EV_CONTACT:
                     counters[C_CONTACT_EVENTS] += 1
                 elif ev == EV_RELEASE:
                     counters[C_RELEASES] += 1
                 else:
                     counters[C_BOTTOMS] += 1
-                # the new contact set
-                n_new = 0
-                lim_touch = touch * a
-                for kk in range(nk):
-                    j = ck_other[kk]
-                    if j >= 0:
-                        gap = _gap_sphere(px, py, pz, fpos[j, 0] + ck_sx[kk], fpos[j, 1] + ck_sy[kk], fpos[j, 2], a,
-                                          frad[j])
-                    else:
-                        w = -1 - j
-                        gap = walls[w, 0] * px + walls[w, 1] * py + walls[w, 2] * pz - walls[w, 3] - a
-                    if gap <= lim_touch:
-                        ck_other[n_new], ck_sx[n_new], ck_sy[n_new] = j, ck_sx[kk], ck_sy[kk]
-                        n_new += 1
-                nk = n_new
-                n_old = nk
-                for qq in range(ntie):
-                    if nk >= kcap:
-                        return ST_TOO_MANY_CONTACTS, k
-                    j = int(ties[qq, 0])
-                    tsx, tsy = ties[qq, 1], ties[qq, 2]
-                    # a contact that opened and closes again within the motion is still in the
-                    # list (its gap is within the touch tolerance): record it once
-                    dup = False
-                    for kk in range(n_old):
-                        if ck_other[kk] == j and ck_sx[kk] == tsx and ck_sy[kk] == tsy:
-                            dup = True
-                    if dup:
-                        continue
-                    ck_other[nk], ck_sx[nk], ck_sy[nk] = j, tsx, tsy
-                    if j >= 0:
-                        gap = _gap_sphere(px, py, pz, fpos[j, 0] + tsx, fpos[j, 1] + tsy, fpos[j, 2], a, frad[j])
-                    else:
-                        w = -1 - j
-                        gap = walls[w, 0] * px + walls[w, 1] * py + walls[w, 2] * pz - walls[w, 3] - a
-                    if gap < -overlap_bound * a:
-                        counters[C_OVERLAP] += 1
-                    if gap <= lim_touch or (ev == EV_CONTACT and ties[qq, 3] == step):
-                        nk += 1
+                status, nk = _new_contacts((cx, cy, cz), a, nk, ntie, ev, step, prm, walls, fixed, counters, ck, ties)
+                if status != ST_OK:
+                    return status, k
             if guard:
                 counters[C_GUARD] += 1
-                if guard_policy == GUARD_REDROP and attempt < max_redrops:
+                if prm.guard_policy == GUARD_REDROP and attempt < prm.max_redrops:
                     counters[C_REDROPS] += 1
                     attempt += 1
                     continue
-                if guard_policy == GUARD_ERROR or guard_policy == GUARD_REDROP:
+                if prm.guard_policy == GUARD_ERROR or prm.guard_policy == GUARD_REDROP:
                     return ST_GUARD, k
-                if counters[C_FROZEN_GUARD] >= guard_ids.shape[0]:
-                    _copy(counters, saved)
+                if counters[C_FROZEN_GUARD] >= log.guard_ids.shape[0]:
+                    _copy(counters, log.saved)
                     return ST_GUARD_IDS_FULL, k
-                guard_ids[counters[C_FROZEN_GUARD]] = k
+                log.guard_ids[counters[C_FROZEN_GUARD]] = k
                 counters[C_FROZEN_GUARD] += 1
             break
         if events > counters[C_MAX_EVENTS]:
             counters[C_MAX_EVENTS] = events
-        # classify the frozen state
-        ng = 0
-        n_sphere_pivots = 0
-        for kk in range(nk):
-            found = False
-            for q in range(kk):
-                if ck_other[q] == ck_other[kk] and ck_sx[q] == ck_sx[kk] and ck_sy[q] == ck_sy[kk]:
-                    found = True
-                    break
-            if not found:
-                ng += 1
-                if ck_other[kk] >= 0:
-                    n_sphere_pivots += 1
-        if n_sphere_pivots == 0:
-            counters[C_FLOOR_ONLY] += 1
-        elif ng == n_sphere_pivots and ng == 1:
-            counters[C_HANG_ONE] += 1
-        elif ng == n_sphere_pivots and ng == 2:
-            counters[C_HANG_TWO] += 1
-        n0 = nfix[0]
-        lev = level_of(gf, a)
-        nx, ny, nz, hoff, coff, x0, y0, z0, hx, hy, hz, rmax = _level(gi, gf, lev)
-        izf = int(math.floor((pz - z0) / hz))
-        if izf < 0:
-            izf = 0
-        if izf >= nz:
-            nfix[1] = lev
-            _copy(counters, saved)
-            return ST_GRID_FULL, k
-        co = contact_off[k]
-        if co + nk > contact_other.shape[0]:
-            _copy(counters, saved)
-            return ST_CONTACTS_FULL, k
-        # wrap into the periodic cell: the centre of mass first, the sphere with it
-        shx = 0.0
-        shy = 0.0
-        if perx:
-            shx = -math.floor(cx / lx) * lx
-        if pery:
-            shy = -math.floor(cy / ly) * ly
-        x = px + shx
-        y = py + shy
-        if perx:
-            x -= math.floor(x / lx) * lx
-        if pery:
-            y -= math.floor(y / ly) * ly
-        fpos[n0, 0], fpos[n0, 1], fpos[n0, 2] = x, y, pz
-        frad[n0] = a
-        # grid.insert
-        ix = _cell(x, x0, hx, nx, perx)
-        iy = _cell(y, y0, hy, ny, pery)
-        col = iy * nx + ix
-        cidx = hoff + izf * nx * ny + col
-        nxt[n0] = head[cidx]
-        head[cidx] = n0
-        top = pz + a
-        if top > col_top[coff + col]:
-            col_top[coff + col] = top
-        if a > gf[lev, 8]:
-            gf[lev, 8] = a
-        nfix[0] = n0 + 1
-        if write_tpl:
-            body_tpl[k] = t
-        if write_scale:
-            body_scale[k] = scale
-        for kk in range(nk):
-            contact_other[co + kk] = ck_other[kk]
-        contact_off[k + 1] = co + nk
+        status = _freeze(k, t, scale, a, (cx, cy, cz), nk, ck, grid, fixed, bodies, log)
+        if status != ST_OK:
+            return status, k
     return ST_OK, k1

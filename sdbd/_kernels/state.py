@@ -61,3 +61,15 @@ Candidates = namedtuple("Candidates", "idx sx sy")
 #: shift, the pivot group) and the pivots of the general kernel
 Contacts = namedtuple("Contacts", "sphere other sx sy group")
 Pivots = namedtuple("Pivots", "other sx sy")
+
+#: what the sphere kernel stores per body (the body's sphere is the body: its centre and radius
+#: are in :class:`Fixed`): template index and scale (length 0: not written, the scene has one
+#: template or no size distribution) and the contacts (CSR offsets and the other party)
+SphereBodies = namedtuple("SphereBodies", "tpl scale contact_off contact_other")
+
+#: the contact list of the sphere being deposited: the other party, its periodic shift, the
+#: pivot group, and the unit normal and distance of a sphere contact at the current event
+SphereContacts = namedtuple("SphereContacts", "other sx sy group nx ny nz d")
+
+#: the pivots (distinct contact parties) of the sphere being deposited and their positions
+SpherePivots = namedtuple("SpherePivots", "other sx sy x y z")
