@@ -24,6 +24,7 @@ from sdbd._kernels import events as EV
 from sdbd._kernels import grid as GR
 from sdbd._kernels import motion as MO
 from sdbd._kernels import rng as RNG
+from sdbd._kernels import state as S
 from test_kernels_motion import TOL, TRIAL, Body, bodies, pockets
 
 TWO_PI = 2 * math.pi
@@ -74,6 +75,9 @@ class Bed:
             assert GR.insert(self.gi, self.gf, self.head, self.nxt, self.col, self.fpos, self.frad, j) < 0
         self.walls = np.zeros((0, 4)) if walls is None else np.array(walls, float).reshape(-1, 4)
         self.n = n
+        # the kernel's records (sdbd/_kernels/state.py)
+        self.grid = S.Grid(self.gi, self.gf, self.head, self.nxt, self.col)
+        self.fixed = S.Fixed(self.fpos, self.frad, np.array([n, -1], np.int64))
 
     def images(self):
         """Every fixed sphere image ``(j, sx, sy, centre)`` within one period."""
@@ -105,9 +109,21 @@ def beds(draw):
 
 
 def _buffers():
+    """The candidate buffer and the ties of an event search (as ``loop.run`` allocates them)."""
     cap = 4096
-    return (np.zeros(cap, np.int64), np.zeros(cap), np.zeros(cap),
-            np.zeros(64, np.int64), np.zeros(64, np.int64), np.zeros(64), np.zeros(64), np.zeros(64))
+    return (S.Candidates(np.zeros(cap, np.int64), np.zeros(cap), np.zeros(cap)),
+            S.Ties(np.zeros(64, np.int64), np.zeros(64, np.int64), np.zeros(64), np.zeros(64), np.zeros(64)))
+
+
+def _moving(c, P, A):
+    """The kernel's record of the body with centre of mass ``c`` and spheres ``P``/``A``."""
+    return S.Moving(P, A, c, len(A), float(np.max(np.linalg.norm(P - c, axis=1) + A)))
+
+
+def _no_contacts():
+    """An empty contact list (the body touches nothing)."""
+    e = np.zeros(0, np.int64)
+    return S.Contacts(e, e, np.zeros(0), np.zeros(0), e)
 
 
 def _body_above(draw, bed):
@@ -158,12 +174,10 @@ def test_rotation_contacts_find_the_first_contact(data):
     rref = float(max(np.linalg.norm(c - O), np.max(np.linalg.norm(P - O, axis=1) + A)))
     mv = np.array([1.0, *u, *O, rref, 0.0])
     lim = data.draw(st.sampled_from([TWO_PI, 1.0, 2.5]))
-    cand_idx, cand_sx, cand_sy, ti, tj, tsx, tsy, tt = _buffers()
+    cand, ties = _buffers()
     counters = np.zeros(MO.N_COUNTERS, np.int64)
-    e = np.zeros(0, np.int64)
-    status, t_k, ntie = EV.rotation_contacts(mv, lim, P, A, len(A), -1, -1, e, e, np.zeros(0), np.zeros(0), e, 0,
-                                             bed.gi, bed.gf, bed.head, bed.nxt, bed.fpos, bed.frad, bed.walls,
-                                             cand_idx, cand_sx, cand_sy, ti, tj, tsx, tsy, tt, 1e-9, counters)
+    status, t_k, ntie = EV.rotation_contacts(mv, lim, _moving(c, P, A), -1, -1, _no_contacts(), 0, bed.grid, bed.fixed,
+                                             bed.walls, cand, ties, 1e-9, counters)
     assert status == 0
     t_n, who = _naive_rotation_contact(bed, P, A, mv, lim)
     if math.isinf(t_n):
@@ -182,7 +196,7 @@ def test_rotation_contacts_find_the_first_contact(data):
     slope = (g(t_n + 1e-7) - g(max(t_n - 1e-7, 0))) / (t_n + 1e-7 - max(t_n - 1e-7, 0))
     if abs(slope) > 1e-3:
         assert abs(t_k - t_n) < 1e-7, (t_k, t_n, who)
-        found = {(int(ti[q_]), int(tj[q_]), float(tsx[q_]), float(tsy[q_])) for q_ in range(ntie)}
+        found = {(int(ties.i[q_]), int(ties.j[q_]), float(ties.sx[q_]), float(ties.sy[q_])) for q_ in range(ntie)}
         assert (i, j, float(sx), float(sy)) in found, (who, found)
     else:
         assert t_k <= t_n + 1e-6 and abs(g(t_k)) < 1e-9 or abs(t_k - t_n) < 1e-6
@@ -196,12 +210,10 @@ def test_translation_contacts_find_the_first_contact(data):
     v = np.array([data.draw(st.floats(-0.7, 0.7)), data.draw(st.floats(-0.7, 0.7)), -1.0])
     v /= np.linalg.norm(v)
     mv = np.array([0.0, *v, 0.0, 0.0, 0.0, 1.0, 0.0])
-    cand_idx, cand_sx, cand_sy, ti, tj, tsx, tsy, tt = _buffers()
+    cand, ties = _buffers()
     counters = np.zeros(MO.N_COUNTERS, np.int64)
-    e = np.zeros(0, np.int64)
-    status, t_k, ntie = EV.translation_contacts(mv, math.inf, P, A, len(A), e, e, np.zeros(0), np.zeros(0), 0,
-                                                bed.gi, bed.gf, bed.head, bed.nxt, bed.fpos, bed.frad, bed.walls,
-                                                cand_idx, cand_sx, cand_sy, ti, tj, tsx, tsy, tt, 1e-9, counters)
+    status, t_k, ntie = EV.translation_contacts(mv, math.inf, _moving(c, P, A), _no_contacts(), 0, bed.grid, bed.fixed,
+                                                bed.walls, cand, ties, 1e-9, counters)
     assert status == 0
     best, who = math.inf, None
     ts = np.linspace(0.0, 20.0, 2001)
@@ -269,8 +281,7 @@ def test_rotation_limit_is_no_later_than_the_first_release(body, seed):
     kind, g1, g2, mv, counters = body.select(seed)
     assume(kind in (1, 2, 3) and mv[8] == 0.0)
     event(f"kind {kind}")
-    lim, ev = EV.rotation_limit(kind, g1, g2, mv, body.c, body.P, body.ck_sphere, body.ck_group, body.nk,
-                                body.g_other, body.g_sx, body.g_sy, body.fpos, body.walls, 1e-7)
+    lim, ev = EV.rotation_limit(kind, g1, g2, mv, body.moving, body.ck, body.nk, body.pv, body.fixed, body.walls, 1e-7)
     # the bottom of the arc, brute force
     bottom = naive.bottom_angle(body.c, mv[4:7], mv[1:4], TWO_PI)
     assume(not _released(body, kind, g1, g2, mv, 1e-4))  # nothing freed right at the start
@@ -318,8 +329,7 @@ def test_sphere_and_wall_case_is_what_it_claims():
 def test_wall_release_uses_the_motion_sense():
     body = _sphere_and_wall_against_sense()
     kind, g1, g2, mv, _ = body.select(0)
-    lim, ev = EV.rotation_limit(kind, g1, g2, mv, body.c, body.P, body.ck_sphere, body.ck_group, body.nk,
-                                body.g_other, body.g_sx, body.g_sy, body.fpos, body.walls, 1e-7)
+    lim, ev = EV.rotation_limit(kind, g1, g2, mv, body.moving, body.ck, body.nk, body.pv, body.fixed, body.walls, 1e-7)
     # expected: the release at atan(2.5) = 1.1903 (swing about s opens the wall); got π/2 (the
     # slide along the wall opening the sphere contact), the wall release being computed at
     # 1.9513 for the rotation about +normal

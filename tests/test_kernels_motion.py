@@ -22,11 +22,15 @@ from hypothesis import strategies as st
 import naive
 from sdbd._kernels import motion as MO
 from sdbd._kernels import rng as RNG
+from sdbd._kernels import state as S
 
 TOL = 1e-9
 TRIAL = 0.01
 MARGIN = 1e-4
 EX = 150
+#: the run parameters the selection reads (its tolerances; the other fields are not used)
+PRM = S.Params(max_events=0, guard_policy=0, sticky_wall=-1, max_redrops=0, tol_touch=0.0, tol_rate=TOL, tol_steep=TOL,
+               trial=TRIAL, overlap_bound=0.0, margin=0.0)
 
 coord = st.floats(-2.0, 2.0, allow_nan=False, allow_infinity=False)
 
@@ -87,6 +91,11 @@ class Body:
         self.g_sx = np.zeros(self.ng)
         self.g_sy = np.zeros(self.ng)
         self.bscale = float(np.max(np.linalg.norm(self.P - self.c, axis=1) + self.A))
+        # the kernel's records (sdbd/_kernels/state.py) of the body, its contacts, pivots and obstacles
+        self.moving = S.Moving(self.P, self.A, self.c, self.m, self.bscale)
+        self.ck = S.Contacts(self.ck_sphere, self.ck_other, self.ck_sx, self.ck_sy, self.ck_group)
+        self.pv = S.Pivots(self.g_other, self.g_sx, self.g_sy)
+        self.fixed = S.Fixed(self.fpos, self.frad, np.array([len(self.frad), -1], np.int64))
 
     def __repr__(self):
         cs = ", ".join(f"({i}, ({ob[0]!r}, np.array({np.asarray(ob[1]).tolist()!r}), {float(ob[2])!r}))"
@@ -96,9 +105,7 @@ class Body:
     def select(self, seed=0):
         counters = np.zeros(MO.N_COUNTERS, np.int64)
         st_ = RNG.stream(seed, 0, 0)
-        kind, g1, g2, mv = MO.select(self.c, self.P, self.A, self.m, self.ck_sphere, self.ck_other, self.ck_sx,
-                                     self.ck_sy, self.ck_group, self.nk, self.g_other, self.g_sx, self.g_sy,
-                                     self.ng, self.fpos, self.frad, self.walls, self.bscale, TOL, TOL, TRIAL,
+        kind, g1, g2, mv = MO.select(self.moving, self.ck, self.nk, self.pv, self.ng, self.fixed, self.walls, PRM,
                                      st_, counters)
         return int(kind), int(g1), int(g2), np.array(mv, float), counters
 
@@ -247,8 +254,7 @@ def test_velocity_and_contact_rates_are_derivatives(body, kind_pick):
         elif kind in (2, 3, 5) and 0 <= g1 < g2 and MO.pair_kind(g1, g2, body.g_other)[0] == kind:
             valid.append(MO.pair_kind(g1, g2, body.g_other))
     kind, g1, g2 = valid[kind_pick % len(valid)]
-    ok, mv = MO.build_motion(kind, g1, g2, body.g_other, body.g_sx, body.g_sy, body.fpos, body.walls, body.c,
-                             body.P, body.A, body.m, TOL, RNG.stream(1, 2, 3))
+    ok, mv = MO.build_motion(kind, g1, g2, body.pv, body.fixed, body.walls, body.moving, TOL, RNG.stream(1, 2, 3))
     assume(ok)
     mv = np.array(mv, float)
     h = 1e-4
@@ -264,10 +270,9 @@ def test_velocity_and_contact_rates_are_derivatives(body, kind_pick):
             np.testing.assert_allclose(xp, naive.rotate(x, mv[4:7], mv[1:4], h), atol=1e-13)
     for k in range(body.nk):
         i = body.ck_sphere[k]
-        gaps = [MO.contact_gap(k, body.P, body.A, body.ck_sphere, body.ck_other, body.ck_sx, body.ck_sy, body.fpos,
-                               body.frad, body.walls, *MO.displace(mv, s, *body.P[i])) for s in (-h, 0.0, h)]
-        r1, r2 = MO.contact_rates(mv, k, body.P, body.A, body.ck_sphere, body.ck_other, body.ck_sx, body.ck_sy,
-                                  body.fpos, body.frad, body.walls, body.bscale)
+        gaps = [MO.contact_gap(k, body.moving, body.ck, body.fixed, body.walls, *MO.displace(mv, s, *body.P[i]))
+                for s in (-h, 0.0, h)]
+        r1, r2 = MO.contact_rates(mv, k, body.moving, body.ck, body.fixed, body.walls)
         assert abs(gaps[1]) < 1e-12
         scale2 = 1.0 / rref if mv[0] else body.bscale
         assert abs(r1 - (gaps[2] - gaps[0]) / (2 * h) / rref) < 1e-7
@@ -311,8 +316,7 @@ def test_build_motion_table(body):
                 kind, a, b = (1 if body.g_other[g1] >= 0 else 4), g1, -1
             else:
                 kind, a, b = MO.pair_kind(g1, g2, body.g_other)
-            ok, mv = MO.build_motion(kind, a, b, body.g_other, body.g_sx, body.g_sy, body.fpos, body.walls,
-                                     body.c, body.P, body.A, body.m, TOL, RNG.stream(0, 0, 0))
+            ok, mv = MO.build_motion(kind, a, b, body.pv, body.fixed, body.walls, body.moving, TOL, RNG.stream(0, 0, 0))
             if not ok:
                 continue
             mv = np.array(mv, float)
@@ -490,8 +494,7 @@ def test_select_py_func_agrees():
         b = Body(c, P, [0.5] * m, contacts)
         if case < 16:  # ties: the axis or the sense is drawn from the stream
             b = (_groove_against_wall, _corner_on_top)[case % 2]()
-        args = (b.c, b.P, b.A, b.m, b.ck_sphere, b.ck_other, b.ck_sx, b.ck_sy, b.ck_group, b.nk, b.g_other, b.g_sx,
-                b.g_sy, b.ng, b.fpos, b.frad, b.walls, b.bscale, TOL, TOL, TRIAL)
+        args = (b.moving, b.ck, b.nk, b.pv, b.ng, b.fixed, b.walls, PRM)
         cnt1, cnt2 = np.zeros(MO.N_COUNTERS, np.int64), np.zeros(MO.N_COUNTERS, np.int64)
         r1 = MO.select(*args, RNG.stream(case, 0, 0), cnt1)
         r2 = sel(*args, RNG.stream(case, 0, 0), cnt2)

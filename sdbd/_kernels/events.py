@@ -22,35 +22,36 @@ from .motion import pivot_position
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def rotation_limit(kind, g1, g2, mv, c, P, ck_sphere, ck_group, nk, g_other, g_sx, g_sy, fpos, walls, theta_eps):
-    """Earliest release or bottom-of-arc angle of the rotation ``mv`` (kind 1, 2 or 3), and
-    which of the two it is.
+def rotation_limit(kind, g1, g2, mv, body, ck, nk, pv, fixed, walls, theta_eps):
+    """Earliest release or bottom-of-arc angle of the rotation ``mv`` (kind 1, 2 or 3, keeping
+    the pivots ``g1`` and ``g2`` of ``pv``) of ``body``, and which of the two it is.
 
     Each release condition is tracked on its own (e.g. "this contact sphere passes below its
     pivot"); one that is crossing right now (root below ``theta_eps``) has just been met by the
     previous event and did not free the body, so it is not an event again."""
+    c, P, g_other = body.c, body.P, pv.other
     ux, uy, uz = mv[1], mv[2], mv[3]
     ox, oy, oz = mv[4], mv[5], mv[6]
     lim = bottom_angle(c[0], c[1], c[2], ox, oy, oz, ux, uy, uz, TWO_PI)
     if lim < theta_eps:
         lim = INF
     ev = EV_BOTTOM
-    s1x, s1y, s1z = pivot_position(g1, g_other, g_sx, g_sy, fpos)
+    s1x, s1y, s1z = pivot_position(g1, pv, fixed)
     if kind == 2:
-        s2x, s2y, s2z = pivot_position(g2, g_other, g_sx, g_sy, fpos)
+        s2x, s2y, s2z = pivot_position(g2, pv, fixed)
     wall_mz = 0.0
     if kind == 3:
         w = -1 - g_other[g2]
         wall_mz = walls[w, 2]
     for k in range(nk):
-        g = ck_group[k]
+        g = ck.group[k]
         if g != g1 and g != g2:
             continue
-        i = ck_sphere[k]
+        i = ck.sphere[k]
         px, py, pz = P[i, 0], P[i, 1], P[i, 2]
         # free fall opens a sphere contact once its body sphere is below the pivot
         if g_other[g] >= 0 and (kind != 3 or wall_mz < 0.0):
-            sx, sy, sz = pivot_position(g, g_other, g_sx, g_sy, fpos)
+            sx, sy, sz = pivot_position(g, pv, fixed)
             t = height_crossing_angle(px, py, pz, sz, ox, oy, oz, ux, uy, uz, lim)
             if theta_eps <= t < lim:
                 lim, ev = t, EV_RELEASE
@@ -85,17 +86,20 @@ def rotation_limit(kind, g1, g2, mv, c, P, ck_sphere, ck_group, nk, g_other, g_s
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _contact_index(i, j, sx, sy, ck_sphere, ck_other, ck_sx, ck_sy, nk):
+def _contact_index(i, j, sx, sy, ck, nk):
+    """Index of the contact of body sphere ``i`` with ``j`` (shifted by ``sx``, ``sy``) in
+    ``ck[:nk]``, -1 if it is not a current contact."""
     for k in range(nk):
-        if ck_sphere[k] == i and ck_other[k] == j and ck_sx[k] == sx and ck_sy[k] == sy:
+        if ck.sphere[k] == i and ck.other[k] == j and ck.sx[k] == sx and ck.sy[k] == sy:
             return k
     return -1
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _consider(t, i, j, sx, sy, best, tie_eps, tie_i, tie_j, tie_sx, tie_sy, tie_t, ntie):
+def _consider(t, i, j, sx, sy, best, tie_eps, ties, ntie):
     """Keep the earliest event and every event within ``tie_eps`` of it (simultaneous
-    contacts). Returns ``(best, ntie)``."""
+    contacts) in ``ties[:ntie]``. Returns ``(best, ntie)``."""
+    tie_i, tie_j, tie_sx, tie_sy, tie_t = ties
     if t > best + tie_eps:
         return best, ntie
     if t < best:
@@ -119,18 +123,23 @@ def _consider(t, i, j, sx, sy, best, tie_eps, tie_i, tie_j, tie_sx, tie_sy, tie_
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def rotation_contacts(mv, lim, P, A, m, kept1, kept2, ck_sphere, ck_other, ck_sx, ck_sy, ck_group, nk,
-                      gi, gf, head, nxt, fpos, frad, walls, cand_idx, cand_sx, cand_sy,
-                      tie_i, tie_j, tie_sx, tie_sy, tie_t, tie_eps, counters):
-    """Earliest new contact of the rotation ``mv`` within ``[0, lim]``.
+def rotation_contacts(mv, lim, body, kept1, kept2, ck, nk, grid, fixed, walls, cand, ties, tie_eps, counters):
+    """Earliest new contact of ``body`` under the rotation ``mv`` (keeping the pivots ``kept1``
+    and ``kept2``) within ``[0, lim]``, with the fixed spheres found in ``grid`` (through the
+    candidate buffer ``cand``) or a wall.
 
     Returns ``(status, angle, ntie)``: ``angle = inf`` when no contact comes before ``lim``;
-    the contacts reached at that angle (ties included) are in ``tie_*``. Contacts already
+    the contacts reached at that angle (ties included) are in ``ties``. Contacts already
     touching but not kept are opening (the selection allowed the motion): for them the event
     is the angle at which the rotation closes them again, computed with the contact taken as
     exact (:func:`geometry.sphere_recontact_angle`, :func:`geometry.plane_recontact_angle`),
     not left to the round-off of the current gap.
     """
+    P, A, m = body.P, body.A, body.m
+    ck_group = ck.group
+    gi, gf, head, nxt = grid.gi, grid.gf, grid.head, grid.nxt
+    fpos, frad = fixed.pos, fixed.rad
+    cand_idx, cand_sx, cand_sy = cand
     ux, uy, uz = mv[1], mv[2], mv[3]
     ox, oy, oz = mv[4], mv[5], mv[6]
     best = INF
@@ -139,7 +148,7 @@ def rotation_contacts(mv, lim, P, A, m, kept1, kept2, ck_sphere, ck_other, ck_sx
     for i in range(m):
         for w in range(walls.shape[0]):
             j = -1 - w
-            k = _contact_index(i, j, 0.0, 0.0, ck_sphere, ck_other, ck_sx, ck_sy, nk)
+            k = _contact_index(i, j, 0.0, 0.0, ck, nk)
             if k >= 0 and (ck_group[k] == kept1 or ck_group[k] == kept2):
                 continue
             if k >= 0:
@@ -149,7 +158,7 @@ def rotation_contacts(mv, lim, P, A, m, kept1, kept2, ck_sphere, ck_other, ck_sx
             else:
                 t = plane_contact_angle(P[i, 0], P[i, 1], P[i, 2], A[i], walls[w, 0], walls[w, 1], walls[w, 2],
                                         walls[w, 3], ox, oy, oz, ux, uy, uz, search)
-            best, ntie = _consider(t, i, j, 0.0, 0.0, best, tie_eps, tie_i, tie_j, tie_sx, tie_sy, tie_t, ntie)
+            best, ntie = _consider(t, i, j, 0.0, 0.0, best, tie_eps, ties, ntie)
     if best < search:
         search = best
     # the largest distance of a body sphere from the axis sets the window angle
@@ -188,7 +197,7 @@ def rotation_contacts(mv, lim, P, A, m, kept1, kept2, ck_sphere, ck_other, ck_sx
                 lim2 = arc + frad[j]
                 if dx * dx + dy * dy + dz * dz > lim2 * lim2:
                     continue
-                k = _contact_index(i, j, sx, sy, ck_sphere, ck_other, ck_sx, ck_sy, nk)
+                k = _contact_index(i, j, sx, sy, ck, nk)
                 if k >= 0 and (ck_group[k] == kept1 or ck_group[k] == kept2):
                     continue
                 if k >= 0:
@@ -199,7 +208,7 @@ def rotation_contacts(mv, lim, P, A, m, kept1, kept2, ck_sphere, ck_other, ck_sx
                 else:
                     t = sphere_contact_angle(P[i, 0], P[i, 1], P[i, 2], fpos[j, 0] + sx, fpos[j, 1] + sy, fpos[j, 2],
                                              A[i] + frad[j], ox, oy, oz, ux, uy, uz, search)
-                best, ntie = _consider(t, i, j, sx, sy, best, tie_eps, tie_i, tie_j, tie_sx, tie_sy, tie_t, ntie)
+                best, ntie = _consider(t, i, j, sx, sy, best, tie_eps, ties, ntie)
         if best < search:
             search = best
         t0 = t1
@@ -207,24 +216,27 @@ def rotation_contacts(mv, lim, P, A, m, kept1, kept2, ck_sphere, ck_other, ck_sx
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def translation_contacts(mv, lim, P, A, m, ck_sphere, ck_other, ck_sx, ck_sy, nk,
-                         gi, gf, head, nxt, fpos, frad, walls, cand_idx, cand_sx, cand_sy,
-                         tie_i, tie_j, tie_sx, tie_sy, tie_t, tie_eps, counters):
-    """Earliest new contact of the translation along the unit vector ``mv[1:4]`` within
-    ``[0, lim]`` (``lim`` may be infinite: then the search ends where the body would leave the
-    grid downward, and ``inf`` is returned). Current contacts are all opening or kept and a
-    straight line never meets a sphere or plane it is leaving, so they are skipped."""
+def translation_contacts(mv, lim, body, ck, nk, grid, fixed, walls, cand, ties, tie_eps, counters):
+    """Earliest new contact of ``body`` under the translation along the unit vector ``mv[1:4]``
+    within ``[0, lim]`` (``lim`` may be infinite: then the search ends where the body would
+    leave the grid downward, and ``inf`` is returned); returned as :func:`rotation_contacts`
+    does. Current contacts are all opening or kept and a straight line never meets a sphere or
+    plane it is leaving, so they are skipped."""
+    P, A, m = body.P, body.A, body.m
+    gi, gf, head, nxt = grid.gi, grid.gf, grid.head, grid.nxt
+    fpos, frad = fixed.pos, fixed.rad
+    cand_idx, cand_sx, cand_sy = cand
     vx, vy, vz = mv[1], mv[2], mv[3]
     best = INF
     ntie = np.int64(0)  # not a literal 0: see loop.run
     for i in range(m):
         for w in range(walls.shape[0]):
             j = -1 - w
-            if _contact_index(i, j, 0.0, 0.0, ck_sphere, ck_other, ck_sx, ck_sy, nk) >= 0:
+            if _contact_index(i, j, 0.0, 0.0, ck, nk) >= 0:
                 continue
             t = plane_contact_distance(P[i, 0], P[i, 1], P[i, 2], A[i], walls[w, 0], walls[w, 1], walls[w, 2],
                                        walls[w, 3], vx, vy, vz)
-            best, ntie = _consider(t, i, j, 0.0, 0.0, best, tie_eps, tie_i, tie_j, tie_sx, tie_sy, tie_t, ntie)
+            best, ntie = _consider(t, i, j, 0.0, 0.0, best, tie_eps, ties, ntie)
     search = min(lim, best)
     # no fixed sphere lies below the lowest cell: the window search ends there, and beyond it
     # only a wall can be met (a nearly parallel wall can be 1e60 away: never walk to it)
@@ -266,11 +278,11 @@ def translation_contacts(mv, lim, P, A, m, ck_sphere, ck_other, ck_sx, ck_sy, nk
                 lim2 = A[i] + frad[j]
                 if ex * ex + ey * ey + ez * ez > lim2 * lim2:
                     continue
-                if _contact_index(i, j, sx, sy, ck_sphere, ck_other, ck_sx, ck_sy, nk) >= 0:
+                if _contact_index(i, j, sx, sy, ck, nk) >= 0:
                     continue
                 t = sphere_contact_distance(P[i, 0], P[i, 1], P[i, 2], fpos[j, 0] + sx, fpos[j, 1] + sy, fpos[j, 2],
                                             A[i] + frad[j], vx, vy, vz)
-                best, ntie = _consider(t, i, j, sx, sy, best, tie_eps, tie_i, tie_j, tie_sx, tie_sy, tie_t, ntie)
+                best, ntie = _consider(t, i, j, sx, sy, best, tie_eps, ties, ntie)
         if best < search:
             search = best
         t0 = t1

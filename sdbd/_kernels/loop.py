@@ -22,17 +22,18 @@ from .events import rotation_contacts, rotation_limit, translation_contacts
 from .geometry import INF, TWO_PI, quat_mul, quat_rotate
 from .grid import column_top, fits, insert
 from .motion import contact_gap, displace, select
-from .state import Contacts, Pivots
+from .state import Contacts, Moving, Pivots, Ties
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _draw_body(st, tpl_cum, tpl_size_kind, tpl_size_par):
+def _draw_body(st, tpl):
+    """Draw the template and the scale of the next body from the stream ``st``."""
     u = rng.uniform(st)
     t = 0
-    while t < tpl_cum.shape[0] - 1 and u >= tpl_cum[t]:
+    while t < tpl.cum.shape[0] - 1 and u >= tpl.cum[t]:
         t += 1
-    kind = tpl_size_kind[t]
-    par = tpl_size_par[t]
+    kind = tpl.size_kind[t]
+    par = tpl.size_par[t]
     scale = 1.0
     if kind == 1:
         scale = 1.0 + par * (2.0 * rng.uniform(st) - 1.0)
@@ -46,9 +47,14 @@ def _draw_body(st, tpl_cum, tpl_size_kind, tpl_size_par):
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _place(st, t, scale, q, tpl_pts, tpl_rad, tpl_off, region, walls, gi, gf, col_top, margin, rel, P, A, gx, gy):
-    """Draw a horizontal position where the body fits and put it just above everything below.
+def _place(st, t, scale, q, tpl, box, grid, margin, rel, P, A, gx, gy):
+    """Draw a horizontal position where the body (template ``t`` at ``scale``, orientation ``q``)
+    fits in the container ``box`` (or take ``(gx, gy)`` if not NaN) and put it ``margin`` above
+    everything below: its spheres in ``P``/``A`` (``rel`` relative to the centre of mass).
     Returns ``(ok, m, cx, cy, cz)``."""
+    tpl_pts, tpl_rad, tpl_off = tpl.pts, tpl.rad, tpl.off
+    region, walls = box.region, box.walls
+    gi, gf, col_top = grid.gi, grid.gf, grid.col_top
     a0 = tpl_off[t]
     m = tpl_off[t + 1] - a0
     for i in range(m):
@@ -102,7 +108,11 @@ def _place(st, t, scale, q, tpl_pts, tpl_rad, tpl_off, region, walls, gi, gf, co
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _group(ck_other, ck_sx, ck_sy, ck_group, nk, g_other, g_sx, g_sy):
+def _group(ck, nk, pv):
+    """Group the contacts ``ck[:nk]`` by pivot (the other party with its periodic shift) into
+    ``pv``; ``ck.group`` gets each contact's pivot. Returns the number of pivots."""
+    ck_other, ck_sx, ck_sy, ck_group = ck.other, ck.sx, ck.sy, ck.group
+    g_other, g_sx, g_sy = pv
     ng = 0
     for k in range(nk):
         found = -1
@@ -119,8 +129,10 @@ def _group(ck_other, ck_sx, ck_sy, ck_group, nk, g_other, g_sx, g_sy):
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _apply(mv, step, P, m, c, q):
-    for i in range(m):
+def _apply(mv, step, body, q):
+    """Move ``body`` (and its orientation ``q``) by the motion ``mv`` for ``step``."""
+    P, c = body.P, body.c
+    for i in range(body.m):
         P[i, 0], P[i, 1], P[i, 2] = displace(mv, step, P[i, 0], P[i, 1], P[i, 2])
     c[0], c[1], c[2] = displace(mv, step, c[0], c[1], c[2])
     if mv[0] != 0.0:
@@ -136,15 +148,16 @@ def _apply(mv, step, P, m, c, q):
 
 # inlined: a call handed these buffers costs ~100 ns per body (numba passes each array as 7-9 scalars)
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _freeze(k, t, scale, m, P, A, c, q, ck, nk, pv, grid, fixed, bodies, log):
-    """Classify the frozen state of body ``k`` (template ``t``, ``m`` spheres ``P``/``A``, centre
-    of mass ``c``, orientation ``q``) and store it: its spheres wrapped into the periodic cell, in
-    the grid, its contacts. Returns ``ST_OK`` or the status of the buffer that is full (nothing
-    is stored then and the counters are restored)."""
+def _freeze(k, t, scale, body, q, ck, nk, pv, grid, fixed, bodies, log):
+    """Classify the frozen state of body ``k`` (template ``t`` at ``scale``, orientation ``q``)
+    and store it: its spheres wrapped into the periodic cell, in the grid, its contacts. Returns
+    ``ST_OK`` or the status of the buffer that is full (nothing is stored then and the counters
+    are restored)."""
+    P, A, c, m = body.P, body.A, body.c, body.m
     gi, gf, head, nxt, col_top = grid.gi, grid.gf, grid.head, grid.nxt, grid.col_top
     fpos, frad, nfix = fixed.pos, fixed.rad, fixed.n
     counters, saved = log.counters, log.saved
-    ng = _group(ck.other, ck.sx, ck.sy, ck.group, nk, pv.other, pv.sx, pv.sy)
+    ng = _group(ck, nk, pv)
     # the states counted (docs/model.md): resting on walls alone, and resting on fewer than
     # three sphere pivots with no wall (hanging below one pivot, hanging on or lying along two)
     n_sphere_pivots = 0
@@ -211,15 +224,11 @@ def run(k0, k1, seed, prm, tpl, box, drops, grid, fixed, bodies, log, cand, mcap
     (NaN: draw it); arrays of length 0 prescribe nothing."""
     max_events, guard_policy, sticky_wall, max_redrops = prm.max_events, prm.guard_policy, prm.sticky_wall, \
         prm.max_redrops
-    tol_touch, tol_rate, tol_steep, trial, overlap_bound, margin = (prm.tol_touch, prm.tol_rate, prm.tol_steep,
-                                                                    prm.trial, prm.overlap_bound, prm.margin)
-    tpl_pts, tpl_rad, tpl_off, tpl_cum, tpl_size_kind, tpl_size_par, tpl_bound = tpl
-    region, walls = box.region, box.walls
+    tol_touch, overlap_bound = prm.tol_touch, prm.overlap_bound
+    walls = box.walls
     given_xy, given_q = drops.xy, drops.q
-    gi, gf, head, nxt, col_top = grid.gi, grid.gf, grid.head, grid.nxt, grid.col_top
-    fpos, frad, nfix = fixed.pos, fixed.rad, fixed.n
+    fpos, nfix = fixed.pos, fixed.n
     counters, saved, guard_ids = log.counters, log.saved, log.guard_ids
-    cand_idx, cand_sx, cand_sy = cand.idx, cand.sx, cand.sy
     kcap = 4096
     P = np.empty((mcap, 3))
     A = np.empty(mcap)
@@ -241,6 +250,7 @@ def run(k0, k1, seed, prm, tpl, box, drops, grid, fixed, bodies, log, cand, mcap
     tie_t = np.empty(ntie_cap)
     ck = Contacts(ck_sphere, ck_other, ck_sx, ck_sy, ck_group)
     pv = Pivots(g_other, g_sx, g_sy)
+    ties = Ties(tie_i, tie_j, tie_sx, tie_sy, tie_t)
     for k in range(k0, k1):
         saved[:] = counters
         # np.int64(0), not 0, for every counter a jitted callee takes: numba would also compile the
@@ -248,7 +258,7 @@ def run(k0, k1, seed, prm, tpl, box, drops, grid, fixed, bodies, log, cand, mcap
         attempt = np.int64(0)
         while True:
             st = rng.stream(seed, k, attempt)
-            t, scale = _draw_body(st, tpl_cum, tpl_size_kind, tpl_size_par)
+            t, scale = _draw_body(st, tpl)
             q = rng.random_quaternion(st)
             gx, gy = np.nan, np.nan
             if given_xy.shape[0] > k and attempt == 0:
@@ -258,8 +268,8 @@ def run(k0, k1, seed, prm, tpl, box, drops, grid, fixed, bodies, log, cand, mcap
                     q[d] = given_q[k, d]
             ok = False
             for tries in range(100000):
-                ok, m, cx, cy, cz = _place(st, t, scale, q, tpl_pts, tpl_rad, tpl_off, region, walls, gi, gf, col_top,
-                                           margin * scale * tpl_bound[t], rel, P, A, gx, gy)
+                ok, m, cx, cy, cz = _place(st, t, scale, q, tpl, box, grid, prm.margin * scale * tpl.bound[t], rel, P,
+                                           A, gx, gy)
                 if ok or not math.isnan(gx):
                     break
                 q = rng.random_quaternion(st)
@@ -269,14 +279,14 @@ def run(k0, k1, seed, prm, tpl, box, drops, grid, fixed, bodies, log, cand, mcap
                 counters[:] = saved
                 return ST_SPHERES_FULL, k
             c[0], c[1], c[2] = cx, cy, cz
-            bscale = scale * tpl_bound[t]
+            body = Moving(P, A, c, m, scale * tpl.bound[t])
             touch = tol_touch
             theta_eps = 1e-7
             nk = np.int64(0)
             events = 0
             guard = False
             while True:
-                ng = _group(ck_other, ck_sx, ck_sy, ck_group, nk, g_other, g_sx, g_sy)
+                ng = _group(ck, nk, pv)
                 sticky = False
                 if sticky_wall >= 0:
                     for kk in range(nk):
@@ -285,9 +295,7 @@ def run(k0, k1, seed, prm, tpl, box, drops, grid, fixed, bodies, log, cand, mcap
                 if sticky:
                     counters[C_STICKY] += 1
                     break
-                kind, g1, g2, mv = select(c, P, A, m, ck_sphere, ck_other, ck_sx, ck_sy, ck_group, nk, g_other,
-                                          g_sx, g_sy, ng, fpos, frad, walls, bscale, tol_rate, tol_steep, trial,
-                                          st, counters)
+                kind, g1, g2, mv = select(body, ck, nk, pv, ng, fixed, walls, prm, st, counters)
                 if kind < 0:
                     break
                 if events >= max_events:
@@ -295,17 +303,13 @@ def run(k0, k1, seed, prm, tpl, box, drops, grid, fixed, bodies, log, cand, mcap
                     break
                 events += 1
                 counters[C_EVENTS] += 1
-                tie_eps = 4.0 * touch * bscale
+                tie_eps = 4.0 * touch * body.bound
                 if mv[0] != 0.0:
-                    lim, lim_ev = rotation_limit(kind, g1, g2, mv, c, P, ck_sphere, ck_group, nk, g_other, g_sx,
-                                                 g_sy, fpos, walls, theta_eps)
+                    lim, lim_ev = rotation_limit(kind, g1, g2, mv, body, ck, nk, pv, fixed, walls, theta_eps)
                     # contacts are searched a little past the limit event: a contact reached at the
                     # same moment (to round-off) as a release must join the contact set with it
-                    status, step, ntie = rotation_contacts(mv, lim + tie_eps / mv[7], P, A, m, g1, g2, ck_sphere,
-                                                           ck_other, ck_sx,
-                                                           ck_sy, ck_group, nk, gi, gf, head, nxt, fpos, frad,
-                                                           walls, cand_idx, cand_sx, cand_sy, tie_i, tie_j, tie_sx,
-                                                           tie_sy, tie_t, tie_eps / mv[7], counters)
+                    status, step, ntie = rotation_contacts(mv, lim + tie_eps / mv[7], body, g1, g2, ck, nk, grid, fixed,
+                                                           walls, cand, ties, tie_eps / mv[7], counters)
                     if status != 0:
                         counters[:] = saved
                         return ST_CAND_FULL, k
@@ -320,9 +324,7 @@ def run(k0, k1, seed, prm, tpl, box, drops, grid, fixed, bodies, log, cand, mcap
                         if not math.isfinite(step):
                             step = TWO_PI
                 else:
-                    status, step, ntie = translation_contacts(mv, INF, P, A, m, ck_sphere, ck_other, ck_sx, ck_sy,
-                                                              nk, gi, gf, head, nxt, fpos, frad, walls, cand_idx,
-                                                              cand_sx, cand_sy, tie_i, tie_j, tie_sx, tie_sy, tie_t,
+                    status, step, ntie = translation_contacts(mv, INF, body, ck, nk, grid, fixed, walls, cand, ties,
                                                               tie_eps, counters)
                     if status != 0:
                         counters[:] = saved
@@ -330,7 +332,7 @@ def run(k0, k1, seed, prm, tpl, box, drops, grid, fixed, bodies, log, cand, mcap
                     if not math.isfinite(step):
                         return ST_FELL_OUT, k
                     ev = EV_CONTACT
-                _apply(mv, step, P, m, c, q)
+                _apply(mv, step, body, q)
                 if ev == EV_CONTACT:
                     counters[C_CONTACT_EVENTS] += 1
                 elif ev == EV_RELEASE:
@@ -341,8 +343,7 @@ def run(k0, k1, seed, prm, tpl, box, drops, grid, fixed, bodies, log, cand, mcap
                 n_new = 0
                 for kk in range(nk):
                     i = ck_sphere[kk]
-                    gap = contact_gap(kk, P, A, ck_sphere, ck_other, ck_sx, ck_sy, fpos, frad, walls,
-                                      P[i, 0], P[i, 1], P[i, 2])
+                    gap = contact_gap(kk, body, ck, fixed, walls, P[i, 0], P[i, 1], P[i, 2])
                     if gap <= touch * A[i]:
                         ck_sphere[n_new], ck_other[n_new], ck_sx[n_new], ck_sy[n_new] = (ck_sphere[kk], ck_other[kk],
                                                                                           ck_sx[kk], ck_sy[kk])
@@ -363,8 +364,7 @@ def run(k0, k1, seed, prm, tpl, box, drops, grid, fixed, bodies, log, cand, mcap
                         continue
                     ck_sphere[nk], ck_other[nk], ck_sx[nk], ck_sy[nk] = tie_i[qq], tie_j[qq], tie_sx[qq], tie_sy[qq]
                     i = tie_i[qq]
-                    gap = contact_gap(nk, P, A, ck_sphere, ck_other, ck_sx, ck_sy, fpos, frad, walls,
-                                      P[i, 0], P[i, 1], P[i, 2])
+                    gap = contact_gap(nk, body, ck, fixed, walls, P[i, 0], P[i, 1], P[i, 2])
                     if gap < -overlap_bound * A[i]:
                         counters[C_OVERLAP] += 1
                     if gap <= touch * A[i] or (ev == EV_CONTACT and tie_t[qq] == step):
@@ -385,7 +385,7 @@ def run(k0, k1, seed, prm, tpl, box, drops, grid, fixed, bodies, log, cand, mcap
             break
         if events > counters[C_MAX_EVENTS]:
             counters[C_MAX_EVENTS] = events
-        status = _freeze(k, t, scale, m, P, A, c, q, ck, nk, pv, grid, fixed, bodies, log)
+        status = _freeze(k, t, scale, body, q, ck, nk, pv, grid, fixed, bodies, log)
         if status != ST_OK:
             return status, k
     return ST_OK, k1

@@ -36,15 +36,19 @@ from .geometry import cross, rotate_point, sincos
 
 
 @njit(cache=True, nogil=True, inline="always", error_model="numpy")
-def pivot_position(g, g_other, g_sx, g_sy, fpos):
-    j = g_other[g]
-    return fpos[j, 0] + g_sx[g], fpos[j, 1] + g_sy[g], fpos[j, 2]
+def pivot_position(g, pv, fixed):
+    """Centre of the sphere pivot ``g`` (a fixed sphere, shifted by its periodic image)."""
+    j = pv.other[g]
+    return fixed.pos[j, 0] + pv.sx[g], fixed.pos[j, 1] + pv.sy[g], fixed.pos[j, 2]
 
 
 @njit(cache=True, nogil=True, inline="always", error_model="numpy")
-def _rref(P, A, m, cx, cy, cz, ox, oy, oz):
-    r = math.sqrt((cx - ox) ** 2 + (cy - oy) ** 2 + (cz - oz) ** 2)
-    for i in range(m):
+def _rref(body, ox, oy, oz):
+    """The speed normalisation of a rotation about an axis through ``O``: the largest distance
+    from ``O`` of the centre of mass and of the body's spheres (their far sides)."""
+    P, A, c = body.P, body.A, body.c
+    r = math.sqrt((c[0] - ox) ** 2 + (c[1] - oy) ** 2 + (c[2] - oz) ** 2)
+    for i in range(body.m):
         d = math.sqrt((P[i, 0] - ox) ** 2 + (P[i, 1] - oy) ** 2 + (P[i, 2] - oz) ** 2) + A[i]
         if d > r:
             r = d
@@ -75,27 +79,28 @@ def displace(mv, step, x, y, z):
 
 
 @njit(cache=True, nogil=True, inline="always", error_model="numpy")
-def contact_gap(k, P, A, ck_sphere, ck_other, ck_sx, ck_sy, fpos, frad, walls, x, y, z):
+def contact_gap(k, body, ck, fixed, walls, x, y, z):
     """Gap of contact ``k`` if its body sphere were centred at ``(x, y, z)``."""
-    j = ck_other[k]
-    a = A[ck_sphere[k]]
+    j = ck.other[k]
+    a = body.A[ck.sphere[k]]
     if j >= 0:
-        qx, qy, qz = fpos[j, 0] + ck_sx[k], fpos[j, 1] + ck_sy[k], fpos[j, 2]
-        return math.sqrt((x - qx) ** 2 + (y - qy) ** 2 + (z - qz) ** 2) - a - frad[j]
+        qx, qy, qz = fixed.pos[j, 0] + ck.sx[k], fixed.pos[j, 1] + ck.sy[k], fixed.pos[j, 2]
+        return math.sqrt((x - qx) ** 2 + (y - qy) ** 2 + (z - qz) ** 2) - a - fixed.rad[j]
     w = -1 - j
     return walls[w, 0] * x + walls[w, 1] * y + walls[w, 2] * z - walls[w, 3] - a
 
 
 @njit(cache=True, nogil=True, inline="always", error_model="numpy")
-def contact_rates(mv, k, P, A, ck_sphere, ck_other, ck_sx, ck_sy, fpos, frad, walls, bscale):
+def contact_rates(mv, k, body, ck, fixed, walls):
     """First and (normalised) second derivative of the gap of contact ``k`` along ``mv``."""
-    i = ck_sphere[k]
-    px, py, pz = P[i, 0], P[i, 1], P[i, 2]
+    i = ck.sphere[k]
+    px, py, pz = body.P[i, 0], body.P[i, 1], body.P[i, 2]
     vx, vy, vz, ax, ay, az = velocity(mv, px, py, pz)
-    j = ck_other[k]
-    scale = mv[7] if mv[0] != 0.0 else bscale
+    j = ck.other[k]
+    scale = mv[7] if mv[0] != 0.0 else body.bound
     if j >= 0:
-        nx, ny, nz = px - fpos[j, 0] - ck_sx[k], py - fpos[j, 1] - ck_sy[k], pz - fpos[j, 2]
+        fpos = fixed.pos
+        nx, ny, nz = px - fpos[j, 0] - ck.sx[k], py - fpos[j, 1] - ck.sy[k], pz - fpos[j, 2]
         d = math.sqrt(nx * nx + ny * ny + nz * nz)
         nx, ny, nz = nx / d, ny / d, nz / d
         g1 = nx * vx + ny * vy + nz * vz
@@ -108,12 +113,14 @@ def contact_rates(mv, k, P, A, ck_sphere, ck_other, ck_sx, ck_sy, fpos, frad, wa
 
 
 @njit(cache=True, nogil=True, inline="always", error_model="numpy")
-def build_motion(kind, g1, g2, g_other, g_sx, g_sy, fpos, walls, c, P, A, m, tol, st):
-    """Build the motion of ``kind`` for pivots ``g1``, ``g2``. Returns ``(ok, mv)`` with ``mv``
+def build_motion(kind, g1, g2, pv, fixed, walls, body, tol, st):
+    """Build the motion of ``kind`` for pivots ``g1``, ``g2`` of ``pv``. Returns ``(ok, mv)`` with ``mv``
     a 9-tuple (see the module docstring; a tuple, so that trying candidates allocates nothing).
     ``ok`` is False when the motion does not exist (parallel walls, a horizontal wall alone, a
     vertical rotation axis, hanging below the pivots) — such a motion cannot lower ``c``."""
     none = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0)
+    g_other = pv.other
+    c = body.c
     cx, cy, cz = c[0], c[1], c[2]
     if kind == 0:
         return True, (0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 1.0, 0.0)
@@ -131,7 +138,7 @@ def build_motion(kind, g1, g2, g_other, g_sx, g_sy, fpos, walls, c, P, A, m, tol
         if n < 1e-12:
             return False, none
         return True, (0.0, dx / n, dy / n, dz / n, 0.0, 0.0, 0.0, 1.0, 0.0)
-    sx, sy, sz = pivot_position(g1, g_other, g_sx, g_sy, fpos)
+    sx, sy, sz = pivot_position(g1, pv, fixed)
     dx, dy, dz = cx - sx, cy - sy, cz - sz
     drawn = 0.0
     if kind == 1:
@@ -149,7 +156,7 @@ def build_motion(kind, g1, g2, g_other, g_sx, g_sy, fpos, walls, c, P, A, m, tol
         ux, uy = ux / n, uy / n
     else:
         if kind == 2:
-            tx, ty, tz = pivot_position(g2, g_other, g_sx, g_sy, fpos)
+            tx, ty, tz = pivot_position(g2, pv, fixed)
             ux, uy, uz = tx - sx, ty - sy, tz - sz
         else:
             w = -1 - g_other[g2]
@@ -170,15 +177,18 @@ def build_motion(kind, g1, g2, g_other, g_sx, g_sy, fpos, walls, c, P, A, m, tol
             if rng.uniform(st) < 0.5:
                 ux, uy, uz = -ux, -uy, -uz
             drawn = 1.0
-    rref = _rref(P, A, m, cx, cy, cz, sx, sy, sz)
+    rref = _rref(body, sx, sy, sz)
     return True, (1.0, ux, uy, uz, sx, sy, sz, rref, drawn)
 
 
 @njit(cache=True, nogil=True, inline="always", error_model="numpy")
-def evaluate(mv, kept1, kept2, c, P, A, ck_sphere, ck_other, ck_sx, ck_sy, ck_group, nk,
-             fpos, frad, walls, bscale, tol_rate, tol_steep, trial):
-    """Is ``mv`` allowed? Returns ``(allowed, steepness, n2, n3)``: the numbers of neutral
-    first-order tests decided at second order and by the trial step."""
+def evaluate(mv, kept1, kept2, body, ck, nk, fixed, walls, prm):
+    """Is ``mv`` allowed (it lowers the centre of mass and opens every contact but those of the
+    kept pivots; the tolerances are those of ``prm``, :class:`~sdbd._kernels.state.Params`)?
+    Returns ``(allowed, steepness, n2, n3)``: the numbers of neutral first-order tests decided
+    at second order and by the trial step."""
+    tol_rate, tol_steep, trial = prm.tol_rate, prm.tol_steep, prm.trial
+    c, P, bscale = body.c, body.P, body.bound
     vx, vy, vz, ax, ay, az = velocity(mv, c[0], c[1], c[2])
     vn = math.sqrt(vx * vx + vy * vy + vz * vz)
     n2 = 0
@@ -196,10 +206,10 @@ def evaluate(mv, kept1, kept2, c, P, A, ck_sphere, ck_other, ck_sx, ck_sy, ck_gr
         return False, 0.0, 0, 0
     step = trial if mv[0] != 0.0 else trial * bscale
     for k in range(nk):
-        g = ck_group[k]
+        g = ck.group[k]
         if g == kept1 or g == kept2:
             continue
-        g1, g2 = contact_rates(mv, k, P, A, ck_sphere, ck_other, ck_sx, ck_sy, fpos, frad, walls, bscale)
+        g1, g2 = contact_rates(mv, k, body, ck, fixed, walls)
         if g1 > tol_rate:
             continue
         if g1 < -tol_rate:
@@ -209,10 +219,10 @@ def evaluate(mv, kept1, kept2, c, P, A, ck_sphere, ck_other, ck_sx, ck_sy, ck_gr
             continue
         if g2 < -tol_rate:
             return False, 0.0, 0, 0
-        i = ck_sphere[k]
+        i = ck.sphere[k]
         x, y, z = displace(mv, step, P[i, 0], P[i, 1], P[i, 2])
-        before = contact_gap(k, P, A, ck_sphere, ck_other, ck_sx, ck_sy, fpos, frad, walls, P[i, 0], P[i, 1], P[i, 2])
-        after = contact_gap(k, P, A, ck_sphere, ck_other, ck_sx, ck_sy, fpos, frad, walls, x, y, z)
+        before = contact_gap(k, body, ck, fixed, walls, P[i, 0], P[i, 1], P[i, 2])
+        after = contact_gap(k, body, ck, fixed, walls, x, y, z)
         if after > before:
             n3 += 1
             continue
@@ -235,10 +245,12 @@ def pair_kind(g1, g2, g_other):
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def select(c, P, A, m, ck_sphere, ck_other, ck_sx, ck_sy, ck_group, nk, g_other, g_sx, g_sy, ng,
-           fpos, frad, walls, bscale, tol_rate, tol_steep, trial, st, counters):
-    """The steepest allowed motion. Returns ``(kind, g1, g2, mv)``; ``kind = -1`` when none is
-    allowed (the body is stable). The resolutions of the chosen motion are counted."""
+def select(body, ck, nk, pv, ng, fixed, walls, prm, st, counters):
+    """The steepest allowed motion of ``body`` (:class:`~sdbd._kernels.state.Moving`) with the
+    contacts ``ck[:nk]`` grouped into the pivots ``pv[:ng]`` (``prm`` gives the tolerances; ties
+    are drawn from the stream ``st``). Returns ``(kind, g1, g2, mv)``; ``kind = -1`` when none
+    is allowed (the body is stable). The resolutions of the chosen motion are counted."""
+    g_other, tol_steep = pv.other, prm.tol_steep
     best_kind, best_g1, best_g2 = -1, -1, -1
     best_mv = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0)
     best_steep = 0.0
@@ -260,7 +272,7 @@ def select(c, P, A, m, ck_sphere, ck_other, ck_sx, ck_sy, ck_group, nk, g_other,
             if g2 == ng:
                 g1 += 1
                 g2 = g1 + 1
-        ok, mv = build_motion(kind, a, b, g_other, g_sx, g_sy, fpos, walls, c, P, A, m, tol_steep, st)
+        ok, mv = build_motion(kind, a, b, pv, fixed, walls, body, tol_steep, st)
         if not ok:
             continue
         # a tie drawn from the stream (equally steep axes or senses) that another contact blocks:
@@ -281,8 +293,7 @@ def select(c, P, A, m, ck_sphere, ck_other, ck_sx, ck_sy, ck_group, nk, g_other,
                            mv0[7], 1.0)
                 else:
                     alt = (1.0, -mv0[1], -mv0[2], -mv0[3], mv0[4], mv0[5], mv0[6], mv0[7], 1.0)
-            allowed, steep, n2, n3 = evaluate(alt, a, b, c, P, A, ck_sphere, ck_other, ck_sx, ck_sy, ck_group,
-                                              nk, fpos, frad, walls, bscale, tol_rate, tol_steep, trial)
+            allowed, steep, n2, n3 = evaluate(alt, a, b, body, ck, nk, fixed, walls, prm)
             if allowed:
                 mv = alt
                 break

@@ -57,6 +57,24 @@ Bodies = namedtuple("Bodies", "tpl scale com quat off contact_off contact_sph co
 #: the candidate buffer of a window search (fixed sphere and periodic shift)
 Candidates = namedtuple("Candidates", "idx sx sy")
 
+#: the body being deposited (rebuilt for each drop; the arrays are moved by every motion)
+Moving = namedtuple("Moving", [
+    "P",      # (mcap, 3) float: centres of its spheres, rows 0 .. m-1
+    "A",      # (mcap,) float: radii of its spheres
+    "c",      # (3,) float: its centre of mass
+    "m",      # int: number of its spheres
+    "bound",  # float: its bounding radius (scale * template bound), the length scale of a translation
+])
+
+#: the contacts an event search reached at its earliest event or within ``tie_eps`` after it
+Ties = namedtuple("Ties", [
+    "i",   # int array: the body sphere
+    "j",   # int array: the other party, a fixed sphere or ``-1 - w`` for wall ``w``
+    "sx",  # float array: periodic shift (x) of the fixed sphere
+    "sy",  # float array: periodic shift (y) of the fixed sphere
+    "t",   # float array: the angle (rotation) or distance (translation) at which it is reached
+])
+
 #: the contact list of the body being deposited (its sphere, the other party and its periodic
 #: shift, the pivot group) and the pivots of the general kernel
 Contacts = namedtuple("Contacts", "sphere other sx sy group")
