@@ -12,7 +12,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .._codes import C_CANDIDATES, C_WINDOWS, EV_BOTTOM, EV_RELEASE
+from .._codes import C_CANDIDATES, C_WINDOWS, EV_BOTTOM, EV_RELEASE, ST_CAND_FULL, ST_OK
 from .geometry import (INF, TWO_PI, arc_window_box, bottom_angle, decompose, direction_release_angle, height_crossing_angle,
                        pivot_release_angle, plane_contact_angle, plane_contact_distance, plane_recontact_angle,
                        sphere_contact_angle, sphere_recontact_angle,
@@ -128,8 +128,9 @@ def rotation_contacts(mv, lim, body, kept1, kept2, ck, nk, grid, fixed, walls, c
     and ``kept2``) within ``[0, lim]``, with the fixed spheres found in ``grid`` (through the
     candidate buffer ``cand``) or a wall.
 
-    Returns ``(status, angle, ntie)``: ``angle = inf`` when no contact comes before ``lim``;
-    the contacts reached at that angle (ties included) are in ``ties``. Contacts already
+    Returns ``(status, angle, ntie)``: ``status`` is ``ST_OK`` or ``ST_CAND_FULL`` (the
+    candidate buffer is full); ``angle = inf`` when no contact comes before ``lim``; the
+    contacts reached at that angle (ties included) are in ``ties``. Contacts already
     touching but not kept are opening (the selection allowed the motion): for them the event
     is the angle at which the rotation closes them again, computed with the contact taken as
     exact (:func:`geometry.sphere_recontact_angle`, :func:`geometry.plane_recontact_angle`),
@@ -186,7 +187,7 @@ def rotation_contacts(mv, lim, body, kept1, kept2, ck, nk, grid, fixed, walls, c
                                                                           (cm, sm, ch, sh), half, A[i] + gf[lev, 8])
                 n = gather(gi, gf, lev, head, nxt, xlo, xhi, ylo, yhi, zlo, zhi, cand_idx, cand_sx, cand_sy, n)
                 if n < 0:
-                    return 3, 0.0, 0
+                    return ST_CAND_FULL, 0.0, 0
             counters[C_CANDIDATES] += n
             arc = rr * half + A[i]
             for q in range(n):
@@ -212,7 +213,7 @@ def rotation_contacts(mv, lim, body, kept1, kept2, ck, nk, grid, fixed, walls, c
         if best < search:
             search = best
         t0 = t1
-    return 0, best, ntie
+    return ST_OK, best, ntie
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -247,7 +248,7 @@ def translation_contacts(mv, lim, body, ck, nk, grid, fixed, walls, cand, ties, 
                 zmin = P[i, 2] - A[i]
         search = min(search, max(0.0, depth_below(gf, zmin) / -vz))
     if not math.isfinite(search):
-        return 0, INF, 0
+        return ST_OK, INF, 0
     cell = search_cell(gf)
     t0 = 0.0
     while t0 < search:
@@ -262,7 +263,7 @@ def translation_contacts(mv, lim, body, ck, nk, grid, fixed, walls, cand, ties, 
                 n = gather(gi, gf, lev, head, nxt, min(xa, xb) - reach, max(xa, xb) + reach, min(ya, yb) - reach,
                            max(ya, yb) + reach, min(za, zb) - reach, max(za, zb) + reach, cand_idx, cand_sx, cand_sy, n)
                 if n < 0:
-                    return 3, 0.0, 0
+                    return ST_CAND_FULL, 0.0, 0
             counters[C_CANDIDATES] += n
             for q in range(n):
                 j = cand_idx[q]
@@ -287,5 +288,5 @@ def translation_contacts(mv, lim, body, ck, nk, grid, fixed, walls, cand, ties, 
             search = best
         t0 = t1
     if best > lim:
-        return 0, INF, 0
-    return 0, best, ntie
+        return ST_OK, INF, 0
+    return ST_OK, best, ntie

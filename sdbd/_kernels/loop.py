@@ -295,6 +295,9 @@ def run(k0, k1, seed, prm, tpl, box, drops, grid, fixed, bodies, log, cand, mcap
                 if sticky:
                     counters[C_STICKY] += 1
                     break
+                # select the steepest allowed motion, find the event that ends it (its limit or the
+                # first new contact), apply it. These steps stay in this loop: handed to a helper
+                # (inlined or not) the records cost 5-10 % of a run (numba increfs each array)
                 kind, g1, g2, mv = select(body, ck, nk, pv, ng, fixed, walls, prm, st, counters)
                 if kind < 0:
                     break
@@ -310,7 +313,7 @@ def run(k0, k1, seed, prm, tpl, box, drops, grid, fixed, bodies, log, cand, mcap
                     # same moment (to round-off) as a release must join the contact set with it
                     status, step, ntie = rotation_contacts(mv, lim + tie_eps / mv[7], body, g1, g2, ck, nk, grid, fixed,
                                                            walls, cand, ties, tie_eps / mv[7], counters)
-                    if status != 0:
+                    if status != ST_OK:
                         counters[:] = saved
                         return ST_CAND_FULL, k
                     if step <= lim:
@@ -326,7 +329,7 @@ def run(k0, k1, seed, prm, tpl, box, drops, grid, fixed, bodies, log, cand, mcap
                 else:
                     status, step, ntie = translation_contacts(mv, INF, body, ck, nk, grid, fixed, walls, cand, ties,
                                                               tie_eps, counters)
-                    if status != 0:
+                    if status != ST_OK:
                         counters[:] = saved
                         return ST_CAND_FULL, k
                     if not math.isfinite(step):
