@@ -30,6 +30,7 @@ def rotation_limit(kind, g1, g2, mv, body, ck, nk, pv, fixed, walls, theta_eps):
     pivot"); one that is crossing right now (root below ``theta_eps``) has just been met by the
     previous event and did not free the body, so it is not an event again."""
     c, P, g_other = body.c, body.P, pv.other
+    ck_sphere, ck_group = ck.sphere, ck.group
     ux, uy, uz = mv[1], mv[2], mv[3]
     ox, oy, oz = mv[4], mv[5], mv[6]
     lim = bottom_angle(c[0], c[1], c[2], ox, oy, oz, ux, uy, uz, TWO_PI)
@@ -44,10 +45,10 @@ def rotation_limit(kind, g1, g2, mv, body, ck, nk, pv, fixed, walls, theta_eps):
         w = -1 - g_other[g2]
         wall_mz = walls[w, 2]
     for k in range(nk):
-        g = ck.group[k]
+        g = ck_group[k]
         if g != g1 and g != g2:
             continue
-        i = ck.sphere[k]
+        i = ck_sphere[k]
         px, py, pz = P[i, 0], P[i, 1], P[i, 2]
         # free fall opens a sphere contact once its body sphere is below the pivot
         if g_other[g] >= 0 and (kind != 3 or wall_mz < 0.0):
