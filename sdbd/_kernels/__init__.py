@@ -11,6 +11,12 @@ inf/nan instead of raising, which removes a zero test and branch from every divi
 loops (~4 % of a sphere run). Nothing relies on the exception: degenerate geometry (a zero
 axis, a zero-length chord, a body vertically above its pivot) is tested for explicitly before
 any division it would cause (see docs/model.md).
+
+The helpers of the general kernel that allocate nothing (``motion.select``, the ``events``
+searches, ``loop._draw_body``/``_place``/``_group``) are compiled without the runtime's reference
+counting (``_nrt=False``): with it, every call handed a record paid an atomic increment and
+decrement for each array in it (a fifth of a rod run; numba refuses to compile an allocation
+in such a function, so none can slip in).
 """
 from __future__ import annotations
 

@@ -25,7 +25,7 @@ from .motion import contact_gap, displace, select
 from .state import Contacts, Moving, Pivots, Ties
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy", _nrt=False)
 def _draw_body(st, tpl):
     """Draw the template and the scale of the next body from the stream ``st``."""
     u = rng.uniform(st)
@@ -46,7 +46,7 @@ def _draw_body(st, tpl):
     return t, scale
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy", _nrt=False)
 def _place(st, t, scale, q, tpl, box, grid, margin, rel, P, A, gx, gy):
     """Draw a horizontal position where the body (template ``t`` at ``scale``, orientation ``q``)
     fits in the container ``box`` (or take ``(gx, gy)`` if not NaN) and put it ``margin`` above
@@ -107,7 +107,7 @@ def _place(st, t, scale, q, tpl, box, grid, margin, rel, P, A, gx, gy):
     return True, m, cx, cy, cz
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy", _nrt=False)
 def _group(ck, nk, pv):
     """Group the contacts ``ck[:nk]`` by pivot (the other party with its periodic shift) into
     ``pv``; ``ck.group`` gets each contact's pivot. Returns the number of pivots."""

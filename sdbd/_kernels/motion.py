@@ -244,7 +244,7 @@ def pair_kind(g1, g2, g_other):
     return 5, g1, g2
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy", _nrt=False)
 def select(body, ck, nk, pv, ng, fixed, walls, prm, st, counters):
     """The steepest allowed motion of ``body`` (:class:`~sdbd._kernels.state.Moving`) with the
     contacts ``ck[:nk]`` grouped into the pivots ``pv[:ng]`` (``prm`` gives the tolerances; ties
