@@ -289,7 +289,7 @@ def packing_contacts(coff, other, n_fixed, body, offset, sphere, index, kind, k_
 _THETA_EPS = 1e-7   # a release root below it is the event just met (events.rotation_limit)
 
 
-@_step(arrays=True)
+@_step(inline=True, arrays=True)
 def _draw(s, tpl):
     """``loop._draw_body``: the template and scale of the next body; then the three draws of
     its orientation (a sphere's orientation means nothing: they are consumed so that the stream
@@ -319,7 +319,7 @@ def _draw(s, tpl):
     return s, t, scale
 
 
-@_step(arrays=True)
+@_step(inline=True, arrays=True)
 def _place(s, k, attempt, a, margin, box, drops, grid):
     """``loop._place`` with one sphere at the body origin: the drop position of body ``k``,
     ``margin`` above everything below it. Returns ``(ok, s, cx, cy, cz)``; not ``ok`` when no
@@ -848,7 +848,7 @@ def _new_contacts(c, a, nk, ntie, ev, step, prm, walls, fixed, counters, ck, tie
     return ST_OK, nk
 
 
-@_step(arrays=True)
+@_step(inline=True, arrays=True)
 def _freeze(k, t, scale, a, c, nk, ck, grid, fixed, bodies, log):
     """Freeze body ``k`` (template ``t``, radius ``a``) at ``c`` with its ``nk`` contacts:
     classify the resting state, store the sphere (wrapped into the periodic cell) in the grid and
