@@ -25,6 +25,14 @@ from .motion import contact_gap, displace, select
 from .state import Contacts, Moving, Pivots, Ties
 
 
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _copy(dst, src):
+    """``dst[:] = src`` element by element: the slice assignment would also compile numba's
+    message for arrays that do not broadcast (string formatting, seconds of a cold compile)."""
+    for i in range(dst.shape[0]):
+        dst[i] = src[i]
+
+
 @njit(cache=True, nogil=True, error_model="numpy", _nrt=False)
 def _draw_body(st, tpl):
     """Draw the template and the scale of the next body from the stream ``st``."""
@@ -176,10 +184,10 @@ def _freeze(k, t, scale, body, q, ck, nk, pv, grid, fixed, bodies, log):
         lev = fits(gi, gf, P[i, 2], A[i])
         if lev >= 0:
             nfix[1] = lev
-            counters[:] = saved
+            _copy(counters, saved)
             return ST_GRID_FULL
     if bodies.contact_off[k] + nk > bodies.contact_sph.shape[0]:
-        counters[:] = saved
+        _copy(counters, saved)
         return ST_CONTACTS_FULL
     # wrap into the periodic cell: the centre of mass first, the spheres with it
     sx = 0.0
@@ -252,7 +260,7 @@ def run(k0, k1, seed, prm, tpl, box, drops, grid, fixed, bodies, log, cand, mcap
     pv = Pivots(g_other, g_sx, g_sy)
     ties = Ties(tie_i, tie_j, tie_sx, tie_sy, tie_t)
     for k in range(k0, k1):
-        saved[:] = counters
+        _copy(saved, counters)
         # np.int64(0), not 0, for every counter a jitted callee takes: numba would also compile the
         # callee for the argument type Literal[int](0) (a second specialisation, seconds of compile)
         attempt = np.int64(0)
@@ -276,7 +284,7 @@ def run(k0, k1, seed, prm, tpl, box, drops, grid, fixed, bodies, log, cand, mcap
             if not ok:
                 return ST_NO_FIT, k
             if nfix[0] + m > fpos.shape[0]:
-                counters[:] = saved
+                _copy(counters, saved)
                 return ST_SPHERES_FULL, k
             c[0], c[1], c[2] = cx, cy, cz
             body = Moving(P, A, c, m, scale * tpl.bound[t])
@@ -314,7 +322,7 @@ def run(k0, k1, seed, prm, tpl, box, drops, grid, fixed, bodies, log, cand, mcap
                     status, step, ntie = rotation_contacts(mv, lim + tie_eps / mv[7], body, g1, g2, ck, nk, grid, fixed,
                                                            walls, cand, ties, tie_eps / mv[7], counters)
                     if status != ST_OK:
-                        counters[:] = saved
+                        _copy(counters, saved)
                         return ST_CAND_FULL, k
                     if step <= lim:
                         ev = EV_CONTACT
@@ -330,7 +338,7 @@ def run(k0, k1, seed, prm, tpl, box, drops, grid, fixed, bodies, log, cand, mcap
                     status, step, ntie = translation_contacts(mv, INF, body, ck, nk, grid, fixed, walls, cand, ties,
                                                               tie_eps, counters)
                     if status != ST_OK:
-                        counters[:] = saved
+                        _copy(counters, saved)
                         return ST_CAND_FULL, k
                     if not math.isfinite(step):
                         return ST_FELL_OUT, k
@@ -381,7 +389,7 @@ def run(k0, k1, seed, prm, tpl, box, drops, grid, fixed, bodies, log, cand, mcap
                 if guard_policy == GUARD_ERROR or guard_policy == GUARD_REDROP:
                     return ST_GUARD, k
                 if counters[C_FROZEN_GUARD] >= guard_ids.shape[0]:
-                    counters[:] = saved
+                    _copy(counters, saved)
                     return ST_GUARD_IDS_FULL, k
                 guard_ids[counters[C_FROZEN_GUARD]] = k
                 counters[C_FROZEN_GUARD] += 1
