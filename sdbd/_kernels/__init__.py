@@ -16,7 +16,9 @@ The helpers of the general kernel that allocate nothing (``motion.select``, the 
 searches, ``loop._draw_body``/``_place``/``_group``) are compiled without the runtime's reference
 counting (``_nrt=False``): with it, every call handed a record paid an atomic increment and
 decrement for each array in it (a fifth of a rod run; numba refuses to compile an allocation
-in such a function, so none can slip in).
+in such a function, so none can slip in). Two steps of an event, ``events.next_event`` and
+``loop._contacts_after``, are moreover inlined into ``loop.run`` by LLVM (``forceinline``):
+the compiled loop is one function while numba types its steps one by one.
 """
 from __future__ import annotations
 

@@ -12,7 +12,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .._codes import C_CANDIDATES, C_WINDOWS, EV_BOTTOM, EV_RELEASE, ST_CAND_FULL, ST_OK
+from .._codes import C_CANDIDATES, C_WINDOWS, EV_BOTTOM, EV_CONTACT, EV_RELEASE, ST_CAND_FULL, ST_FELL_OUT, ST_OK
 from .geometry import (INF, TWO_PI, arc_window_box, bottom_angle, decompose, direction_release_angle, height_crossing_angle,
                        pivot_release_angle, plane_contact_angle, plane_contact_distance, plane_recontact_angle,
                        sphere_contact_angle, sphere_recontact_angle,
@@ -291,3 +291,46 @@ def translation_contacts(mv, lim, body, ck, nk, grid, fixed, walls, cand, ties, 
     if best > lim:
         return ST_OK, INF, 0
     return ST_OK, best, ntie
+
+
+# inlined into loop.run by LLVM (forceinline) and compiled without reference counting (it
+# allocates nothing): a call handed these records would cost an atomic increment and decrement
+# of every array in them, per event
+@njit(cache=True, nogil=True, error_model="numpy", forceinline=True, _nrt=False)
+def next_event(motion, body, ck, nk, pv, grid, fixed, walls, cand, ties, prm, counters):
+    """The event that ends ``motion`` (``select``'s ``(kind, g1, g2, mv)``) of ``body``: the
+    earliest of its limit (a release or the bottom of the arc, rotations only) and its first
+    new contact. Returns ``(status, step, ev, ntie)``: ``status`` is ``ST_OK``,
+    ``ST_CAND_FULL`` (the candidate buffer ``cand`` is full) or ``ST_FELL_OUT`` (a translation
+    meets nothing); ``step`` is the angle or distance of the event, ``ev`` its ``EV_*`` code
+    and ``ties[:ntie]`` the contacts reached at it (within round-off)."""
+    kind, g1, g2, mv = motion
+    theta_eps = 1e-7
+    tie_eps = 4.0 * prm.tol_touch * body.bound
+    if mv[0] != 0.0:
+        lim, lim_ev = rotation_limit(kind, g1, g2, mv, body, ck, nk, pv, fixed, walls, theta_eps)
+        # contacts are searched a little past the limit event: a contact reached at the
+        # same moment (to round-off) as a release must join the contact set with it
+        status, step, ntie = rotation_contacts(mv, lim + tie_eps / mv[7], body, g1, g2, ck, nk, grid, fixed,
+                                               walls, cand, ties, tie_eps / mv[7], counters)
+        if status != ST_OK:
+            return status, 0.0, EV_CONTACT, ntie
+        if step <= lim:
+            ev = EV_CONTACT
+        else:
+            # the ties (contacts within round-off after the limit) are kept: they join the
+            # contacts if their gap at the limit is within the touch tolerance
+            if not math.isfinite(step):
+                ntie = 0
+            step, ev = lim, lim_ev
+            if not math.isfinite(step):
+                step = TWO_PI
+    else:
+        status, step, ntie = translation_contacts(mv, INF, body, ck, nk, grid, fixed, walls, cand, ties,
+                                                  tie_eps, counters)
+        if status != ST_OK:
+            return status, 0.0, EV_CONTACT, ntie
+        if not math.isfinite(step):
+            return ST_FELL_OUT, step, EV_CONTACT, ntie
+        ev = EV_CONTACT
+    return ST_OK, step, ev, ntie

@@ -16,10 +16,10 @@ from numba import njit
 from . import rng
 from .._codes import (C_BOTTOMS, C_CONTACT_EVENTS, C_EVENTS, C_FLOOR_ONLY, C_FROZEN_GUARD, C_GUARD, C_HANG_ONE, C_HANG_TWO,
                     C_MAX_EVENTS, C_OVERLAP, C_REDROPS, C_RELEASES, C_STICKY, EV_CONTACT, EV_RELEASE, GUARD_ERROR,
-                    GUARD_REDROP, ST_CAND_FULL, ST_CONTACTS_FULL, ST_FELL_OUT, ST_GRID_FULL, ST_GUARD,
+                    GUARD_REDROP, ST_CAND_FULL, ST_CONTACTS_FULL, ST_GRID_FULL, ST_GUARD,
                     ST_GUARD_IDS_FULL, ST_NO_FIT, ST_OK, ST_SPHERES_FULL, ST_TOO_MANY_CONTACTS)
-from .events import rotation_contacts, rotation_limit, translation_contacts
-from .geometry import INF, TWO_PI, quat_mul, quat_rotate
+from .events import next_event
+from .geometry import INF, quat_mul, quat_rotate
 from .grid import column_top, fits, insert
 from .motion import contact_gap, displace, select
 from .state import Contacts, Moving, Pivots, Ties
@@ -154,6 +154,49 @@ def _apply(mv, step, body, q):
             q[d] = qn[d] / nrm
 
 
+# inlined into run by LLVM and compiled without reference counting, as events.next_event
+@njit(cache=True, nogil=True, error_model="numpy", forceinline=True, _nrt=False)
+def _contacts_after(ev, step, body, ck, nk, ties, ntie, fixed, walls, prm, counters):
+    """The contact set after a motion that ended with the event ``ev`` at ``step``: the contacts
+    ``ck[:nk]`` still touching (within the touch tolerance), then those reached (``ties[:ntie]``)
+    that touch or that the event is, each once; an overlap beyond the bound is counted.
+    Returns the number of contacts, -1 when the contact list is full."""
+    P, A = body.P, body.A
+    ck_sphere, ck_other, ck_sx, ck_sy = ck.sphere, ck.other, ck.sx, ck.sy
+    tie_i, tie_j, tie_sx, tie_sy, tie_t = ties
+    touch = prm.tol_touch
+    n_new = 0
+    for kk in range(nk):
+        i = ck_sphere[kk]
+        gap = contact_gap(kk, body, ck, fixed, walls, P[i, 0], P[i, 1], P[i, 2])
+        if gap <= touch * A[i]:
+            ck_sphere[n_new], ck_other[n_new], ck_sx[n_new], ck_sy[n_new] = (ck_sphere[kk], ck_other[kk],
+                                                                              ck_sx[kk], ck_sy[kk])
+            n_new += 1
+    nk = n_new
+    n_old = nk
+    for qq in range(ntie):
+        if nk >= ck_sphere.shape[0]:
+            return -1
+        # a contact that opened and closes again within the motion is still in the
+        # list (its gap is within the touch tolerance): record it once
+        dup = False
+        for kk in range(n_old):
+            if (ck_sphere[kk] == tie_i[qq] and ck_other[kk] == tie_j[qq] and ck_sx[kk] == tie_sx[qq]
+                    and ck_sy[kk] == tie_sy[qq]):
+                dup = True
+        if dup:
+            continue
+        ck_sphere[nk], ck_other[nk], ck_sx[nk], ck_sy[nk] = tie_i[qq], tie_j[qq], tie_sx[qq], tie_sy[qq]
+        i = tie_i[qq]
+        gap = contact_gap(nk, body, ck, fixed, walls, P[i, 0], P[i, 1], P[i, 2])
+        if gap < -prm.overlap_bound * A[i]:
+            counters[C_OVERLAP] += 1
+        if gap <= touch * A[i] or (ev == EV_CONTACT and tie_t[qq] == step):
+            nk += 1
+    return nk
+
+
 # inlined: a call handed these buffers costs ~100 ns per body (numba passes each array as 7-9 scalars)
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _freeze(k, t, scale, body, q, ck, nk, pv, grid, fixed, bodies, log):
@@ -232,33 +275,21 @@ def run(k0, k1, seed, prm, tpl, box, drops, grid, fixed, bodies, log, cand, mcap
     (NaN: draw it); arrays of length 0 prescribe nothing."""
     max_events, guard_policy, sticky_wall, max_redrops = prm.max_events, prm.guard_policy, prm.sticky_wall, \
         prm.max_redrops
-    tol_touch, overlap_bound = prm.tol_touch, prm.overlap_bound
     walls = box.walls
     given_xy, given_q = drops.xy, drops.q
     fpos, nfix = fixed.pos, fixed.n
     counters, saved, guard_ids = log.counters, log.saved, log.guard_ids
-    kcap = 4096
     P = np.empty((mcap, 3))
     A = np.empty(mcap)
     rel = np.empty((mcap, 3))
     c = np.empty(3)
-    ck_sphere = np.empty(kcap, np.int64)
-    ck_other = np.empty(kcap, np.int64)
-    ck_sx = np.empty(kcap)
-    ck_sy = np.empty(kcap)
-    ck_group = np.empty(kcap, np.int64)
-    g_other = np.empty(kcap, np.int64)
-    g_sx = np.empty(kcap)
-    g_sy = np.empty(kcap)
-    ntie_cap = 64
-    tie_i = np.empty(ntie_cap, np.int64)
-    tie_j = np.empty(ntie_cap, np.int64)
-    tie_sx = np.empty(ntie_cap)
-    tie_sy = np.empty(ntie_cap)
-    tie_t = np.empty(ntie_cap)
-    ck = Contacts(ck_sphere, ck_other, ck_sx, ck_sy, ck_group)
-    pv = Pivots(g_other, g_sx, g_sy)
-    ties = Ties(tie_i, tie_j, tie_sx, tie_sy, tie_t)
+    kcap = 4096  # contacts (and pivots) of the body being deposited
+    ck = Contacts(np.empty(kcap, np.int64), np.empty(kcap, np.int64), np.empty(kcap), np.empty(kcap),
+                  np.empty(kcap, np.int64))
+    pv = Pivots(np.empty(kcap, np.int64), np.empty(kcap), np.empty(kcap))
+    ntie_cap = 64  # contacts reached at one event
+    ties = Ties(np.empty(ntie_cap, np.int64), np.empty(ntie_cap, np.int64), np.empty(ntie_cap), np.empty(ntie_cap),
+                np.empty(ntie_cap))
     for k in range(k0, k1):
         _copy(saved, counters)
         # np.int64(0), not 0, for every counter a jitted callee takes: numba would also compile the
@@ -288,8 +319,6 @@ def run(k0, k1, seed, prm, tpl, box, drops, grid, fixed, bodies, log, cand, mcap
                 return ST_SPHERES_FULL, k
             c[0], c[1], c[2] = cx, cy, cz
             body = Moving(P, A, c, m, scale * tpl.bound[t])
-            touch = tol_touch
-            theta_eps = 1e-7
             nk = np.int64(0)
             events = 0
             guard = False
@@ -298,14 +327,12 @@ def run(k0, k1, seed, prm, tpl, box, drops, grid, fixed, bodies, log, cand, mcap
                 sticky = False
                 if sticky_wall >= 0:
                     for kk in range(nk):
-                        if ck_other[kk] == -1 - sticky_wall:
+                        if ck.other[kk] == -1 - sticky_wall:
                             sticky = True
                 if sticky:
                     counters[C_STICKY] += 1
                     break
-                # select the steepest allowed motion, find the event that ends it (its limit or the
-                # first new contact), apply it. These steps stay in this loop: handed to a helper
-                # (inlined or not) the records cost 5-10 % of a run (numba increfs each array)
+                # select the steepest allowed motion, find the event that ends it, apply it
                 kind, g1, g2, mv = select(body, ck, nk, pv, ng, fixed, walls, prm, st, counters)
                 if kind < 0:
                     break
@@ -314,35 +341,12 @@ def run(k0, k1, seed, prm, tpl, box, drops, grid, fixed, bodies, log, cand, mcap
                     break
                 events += 1
                 counters[C_EVENTS] += 1
-                tie_eps = 4.0 * touch * body.bound
-                if mv[0] != 0.0:
-                    lim, lim_ev = rotation_limit(kind, g1, g2, mv, body, ck, nk, pv, fixed, walls, theta_eps)
-                    # contacts are searched a little past the limit event: a contact reached at the
-                    # same moment (to round-off) as a release must join the contact set with it
-                    status, step, ntie = rotation_contacts(mv, lim + tie_eps / mv[7], body, g1, g2, ck, nk, grid, fixed,
-                                                           walls, cand, ties, tie_eps / mv[7], counters)
-                    if status != ST_OK:
+                status, step, ev, ntie = next_event((kind, g1, g2, mv), body, ck, nk, pv, grid, fixed, walls, cand,
+                                                    ties, prm, counters)
+                if status != ST_OK:
+                    if status == ST_CAND_FULL:
                         _copy(counters, saved)
-                        return ST_CAND_FULL, k
-                    if step <= lim:
-                        ev = EV_CONTACT
-                    else:
-                        # the ties (contacts within round-off after the limit) are kept: they are
-                        # added below if their gap at the limit is within the touch tolerance
-                        if not math.isfinite(step):
-                            ntie = 0
-                        step, ev = lim, lim_ev
-                        if not math.isfinite(step):
-                            step = TWO_PI
-                else:
-                    status, step, ntie = translation_contacts(mv, INF, body, ck, nk, grid, fixed, walls, cand, ties,
-                                                              tie_eps, counters)
-                    if status != ST_OK:
-                        _copy(counters, saved)
-                        return ST_CAND_FULL, k
-                    if not math.isfinite(step):
-                        return ST_FELL_OUT, k
-                    ev = EV_CONTACT
+                    return status, k
                 _apply(mv, step, body, q)
                 if ev == EV_CONTACT:
                     counters[C_CONTACT_EVENTS] += 1
@@ -350,36 +354,10 @@ def run(k0, k1, seed, prm, tpl, box, drops, grid, fixed, bodies, log, cand, mcap
                     counters[C_RELEASES] += 1
                 else:
                     counters[C_BOTTOMS] += 1
-                # new contact set: old contacts still touching, plus the contacts reached
-                n_new = 0
-                for kk in range(nk):
-                    i = ck_sphere[kk]
-                    gap = contact_gap(kk, body, ck, fixed, walls, P[i, 0], P[i, 1], P[i, 2])
-                    if gap <= touch * A[i]:
-                        ck_sphere[n_new], ck_other[n_new], ck_sx[n_new], ck_sy[n_new] = (ck_sphere[kk], ck_other[kk],
-                                                                                          ck_sx[kk], ck_sy[kk])
-                        n_new += 1
-                nk = n_new
-                n_old = nk
-                for qq in range(ntie):
-                    if nk >= kcap:
-                        return ST_TOO_MANY_CONTACTS, k
-                    # a contact that opened and closes again within the motion is still in the
-                    # list (its gap is within the touch tolerance): record it once
-                    dup = False
-                    for kk in range(n_old):
-                        if (ck_sphere[kk] == tie_i[qq] and ck_other[kk] == tie_j[qq] and ck_sx[kk] == tie_sx[qq]
-                                and ck_sy[kk] == tie_sy[qq]):
-                            dup = True
-                    if dup:
-                        continue
-                    ck_sphere[nk], ck_other[nk], ck_sx[nk], ck_sy[nk] = tie_i[qq], tie_j[qq], tie_sx[qq], tie_sy[qq]
-                    i = tie_i[qq]
-                    gap = contact_gap(nk, body, ck, fixed, walls, P[i, 0], P[i, 1], P[i, 2])
-                    if gap < -overlap_bound * A[i]:
-                        counters[C_OVERLAP] += 1
-                    if gap <= touch * A[i] or (ev == EV_CONTACT and tie_t[qq] == step):
-                        nk += 1
+                # the new contact set: the old contacts still touching, plus the contacts reached
+                nk = _contacts_after(ev, step, body, ck, nk, ties, ntie, fixed, walls, prm, counters)
+                if nk < 0:
+                    return ST_TOO_MANY_CONTACTS, k
             if guard:
                 counters[C_GUARD] += 1
                 if guard_policy == GUARD_REDROP and attempt < max_redrops:
