@@ -8,6 +8,7 @@ bed's exact poses at rest and writes the settled bed in that format (:mod:`plugi
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import math
 import os
@@ -22,7 +23,7 @@ from .packing import Packing
 from .scene import Component, Material, Scene, SizeDistribution, Tolerances, Wall
 from .templates import Template, parse_shape
 
-__all__ = ["main", "build_parser", "scene_from_args"]
+__all__ = ["main", "console_main", "build_parser", "scene_from_args"]
 
 
 class CLIError(Exception):
@@ -496,6 +497,20 @@ def main(argv: Sequence[str] | None = None) -> int:
         raise
 
 
+def console_main() -> int:
+    """The ``sdbd`` command: :func:`main` on ``sys.argv``, in a process that ends with it.
+
+    Once a kernel is loaded the interpreter's final garbage collections walk every object numba
+    made (its type registries, the loaded machine code's wrappers) and take about a third of a
+    second, longer than writing a 300 000-sphere bed. The process frees all of it on exit anyway,
+    so those objects are moved out of the collector's sight (``gc.freeze``) before it ends; exit
+    handlers and the flushing of open files still run.
+    """
+    rc = main()
+    gc.freeze()
+    return rc
+
+
 def _one_line(exc: BaseException) -> str:
     """The message of ``exc`` (its type when it has none), e.g. ``MemoryError: ...``."""
     text = str(exc) or type(exc).__name__
@@ -505,4 +520,4 @@ def _one_line(exc: BaseException) -> str:
 
 
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    sys.exit(console_main())

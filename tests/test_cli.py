@@ -64,3 +64,21 @@ def test_demo_writes_report(tmp_path):
     assert "bulk packing fraction" in report
     for name in ("bed.npz", "bed.vtu", "side_view.png", "phi_profile.png", "measurement.json"):
         assert (tmp_path / name).stat().st_size > 0
+
+
+def test_the_sdbd_command_runs_main_then_freezes_the_collector(monkeypatch):
+    import sdbd.cli as cli
+
+    calls = []
+    monkeypatch.setattr(cli, "main", lambda: calls.append("main") or 3)
+    monkeypatch.setattr(cli.gc, "freeze", lambda: calls.append("freeze"))
+    assert cli.console_main() == 3
+    assert calls == ["main", "freeze"]
+
+
+def test_the_installed_sdbd_command_is_console_main():
+    import tomllib
+    from pathlib import Path
+
+    project = tomllib.loads((Path(__file__).resolve().parents[1] / "pyproject.toml").read_text())
+    assert project["project"]["scripts"]["sdbd"] == "sdbd.cli:console_main"

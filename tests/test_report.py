@@ -83,6 +83,28 @@ def test_dem_key_excludes_exactly_the_engine_sources():
     assert not any(e.startswith(("sdbd/templates", "sdbd/scene", "sdbd/packing")) for e in _SDBD_ENGINE_ONLY)
 
 
+def test_no_task_imports_the_command_line_its_key_leaves_out(tmp_path):
+    """``sdbd_src`` leaves out the command line: true only while no task runs it."""
+    import subprocess
+    import sys
+
+    from validation.report.tasks import _REPO, _SDBD_COMMAND_LINE
+
+    for rel in _SDBD_COMMAND_LINE:
+        assert (_REPO / rel).exists(), rel
+    modules = [rel[:-3].replace("/", ".") for rel in _SDBD_COMMAND_LINE]
+    code = (
+        "import sys\n"
+        "import plugins, plugins.relax, validation.report, validation.measure\n"
+        "from validation.report.suites import get_suite\n"
+        "from validation.report.runner import run_suite\n"
+        "from validation.report.tasks import software_versions\n"
+        f"run_suite(get_suite('tiny')[:1], {str(tmp_path)!r}, software_versions(), scheduler='none', progress=False)\n"
+        f"print([m for m in {modules!r} if m in sys.modules])\n")
+    out = subprocess.run([sys.executable, "-c", code], cwd=_REPO, capture_output=True, text=True, check=True)
+    assert out.stdout.strip().splitlines()[-1] == "[]"
+
+
 def _failing_task():
     spec = copy.deepcopy(get_suite("tiny")[0])
     spec["id"] = "sdbd/broken/n10"

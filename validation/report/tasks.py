@@ -62,10 +62,12 @@ def _tree_hash(*dirs, exclude=()) -> str:
     return h.hexdigest()[:12]
 
 
+#: sdbd sources no task runs (the command line, its demo and the install's cache warm-up)
+_SDBD_COMMAND_LINE = ("sdbd/cli.py", "sdbd/demo.py", "sdbd/warmup.py")
+
 #: sdbd sources a DEM task never runs (the deposition engine, its checker, its CLI): a change
 #: there must not invalidate hours of cached LIGGGHTS/YADE results
-_SDBD_ENGINE_ONLY = ("sdbd/_kernels/", "sdbd/_codes.py", "sdbd/deposit.py", "sdbd/verify.py", "sdbd/cli.py",
-                     "sdbd/demo.py", "sdbd/warmup.py")
+_SDBD_ENGINE_ONLY = ("sdbd/_kernels/", "sdbd/_codes.py", "sdbd/deposit.py", "sdbd/verify.py") + _SDBD_COMMAND_LINE
 
 
 def software_versions() -> dict:
@@ -79,7 +81,7 @@ def software_versions() -> dict:
 
     v = {"python": platform.python_version(), "numpy": np.__version__, "numba": numba.__version__,
          "scipy": scipy.__version__, "sdbd": sdbd.__version__,
-         "sdbd_src": _tree_hash("sdbd"),
+         "sdbd_src": _tree_hash("sdbd", exclude=_SDBD_COMMAND_LINE),
          # what a DEM run uses of sdbd: templates, scenes, the Packing; not the deposition engine
          "sdbd_model_src": _tree_hash("sdbd", exclude=_SDBD_ENGINE_ONLY),
          "plugins_src": _tree_hash("plugins"),
