@@ -293,6 +293,22 @@ def translation_contacts(mv, lim, body, ck, nk, grid, fixed, walls, cand, ties, 
     return ST_OK, best, ntie
 
 
+@njit(cache=True, nogil=True, error_model="numpy", forceinline=True)
+def rotation_event(step, ntie, lim, lim_ev):
+    """The event that ends a rotation whose first new contact is at angle ``step`` (``ntie``
+    ties) and whose limit is at ``lim`` (event ``lim_ev``): the contact when it comes first,
+    else the limit. The ties found just past the limit are kept: they join the contacts if
+    their gap at the limit is within the touch tolerance. A rotation that meets nothing and has
+    no limit turns a whole circle. Returns ``(step, ev, ntie)``; both kernels end a rotation here."""
+    if step <= lim:
+        return step, EV_CONTACT, ntie
+    if not math.isfinite(step):
+        ntie = 0
+    if not math.isfinite(lim):
+        return TWO_PI, lim_ev, ntie
+    return lim, lim_ev, ntie
+
+
 # inlined into loop.run by LLVM (forceinline) and compiled without reference counting (it
 # allocates nothing): a call handed these records would cost an atomic increment and decrement
 # of every array in them, per event
@@ -315,16 +331,7 @@ def next_event(motion, body, ck, nk, pv, grid, fixed, walls, cand, ties, prm, co
                                                walls, cand, ties, tie_eps / mv[7], counters)
         if status != ST_OK:
             return status, 0.0, EV_CONTACT, ntie
-        if step <= lim:
-            ev = EV_CONTACT
-        else:
-            # the ties (contacts within round-off after the limit) are kept: they join the
-            # contacts if their gap at the limit is within the touch tolerance
-            if not math.isfinite(step):
-                ntie = 0
-            step, ev = lim, lim_ev
-            if not math.isfinite(step):
-                step = TWO_PI
+        step, ev, ntie = rotation_event(step, ntie, lim, lim_ev)
     else:
         status, step, ntie = translation_contacts(mv, INF, body, ck, nk, grid, fixed, walls, cand, ties,
                                                   tie_eps, counters)

@@ -42,6 +42,7 @@ from .geometry import (INF, TWO_PI, arc_window_box, bottom_angle, cross, height_
                        plane_contact_angle, plane_contact_distance, rotate_point, sphere_contact_angle,
                        plane_recontact_angle, sincos, sphere_contact_distance, sphere_recontact_angle,
                        window_angles)
+from .events import rotation_event
 from .grid import _axis_range, _cell, columns_max, depth_below, level_of, search_cell, wrap_index
 from .rng import _GOLDEN, _M1, _M2, _mix
 
@@ -187,6 +188,18 @@ def _copy(dst, src):
     """``dst[:] = src`` without the temporary copy numba's slice assignment allocates."""
     for q in range(src.shape[0]):
         dst[q] = src[q]
+
+
+@_step(inline=True, arrays=True)
+def _contact_with(j, sx, sy, ck, nk):
+    """``events._contact_index`` for one-sphere bodies: the index of the contact with ``j``
+    (shifted by ``sx``, ``sy``) in ``ck[:nk]``, -1 if it is not a current contact. Compiled for
+    the grid's int32 sphere ids and for int64 wall ids: widening the grid's ids in the candidate
+    loop would cost a sign extension per comparison (about 5 % of a sphere run)."""
+    for kk in range(nk):
+        if ck.other[kk] == j and ck.sx[kk] == sx and ck.sy[kk] == sy:
+            return kk
+    return -1
 
 
 @_step(inline=True, arrays=True)
@@ -626,11 +639,7 @@ def _rotation_contacts(mv, g1, g2, c, a, lim, tie_eps, cell, nk, ck, walls, grid
     search = lim + teps
     for w in range(walls.shape[0]):
         j = -1 - w
-        kf = -1
-        for kk in range(nk):
-            if ck.other[kk] == j and ck.sx[kk] == 0.0 and ck.sy[kk] == 0.0:
-                kf = kk
-                break
+        kf = _contact_with(j, 0.0, 0.0, ck, nk)
         if kf >= 0 and (ck.group[kf] == g1 or ck.group[kf] == g2):
             continue
         if kf >= 0:
@@ -693,11 +702,7 @@ def _rotation_contacts(mv, g1, g2, c, a, lim, tie_eps, cell, nk, ck, walls, grid
                                 touchd = a + bj
                                 if dpar * dpar + dr * dr <= touchd * touchd * (1.0 + 1e-9) + 1e-12 * (
                                         rr * rr + fr * fr + dpar * dpar):
-                                    kf = -1
-                                    for kk in range(nk):
-                                        if ck.other[kk] == j and ck.sx[kk] == shx and ck.sy[kk] == shy:
-                                            kf = kk
-                                            break
+                                    kf = _contact_with(j, shx, shy, ck, nk)
                                     if not (kf >= 0 and (ck.group[kf] == g1 or ck.group[kf] == g2)):
                                         if kf >= 0:
                                             tt = sphere_recontact_angle(px, py, pz, fx, fy, fz, ox, oy, oz, ux, uy,
@@ -731,11 +736,7 @@ def _fall_contacts(mv, c, a, tie_eps, cell, nk, ck, walls, grid, fixed, counters
     ntie = np.int64(0)  # not a literal: _consider would be compiled for Literal[int](0) too
     for w in range(walls.shape[0]):
         j = -1 - w
-        kf = -1
-        for kk in range(nk):
-            if ck.other[kk] == j and ck.sx[kk] == 0.0 and ck.sy[kk] == 0.0:
-                kf = kk
-                break
+        kf = _contact_with(j, 0.0, 0.0, ck, nk)
         if kf >= 0:
             continue
         tt = plane_contact_distance(px, py, pz, a, walls[w, 0], walls[w, 1], walls[w, 2], walls[w, 3], vx, vy, vz)
@@ -783,11 +784,7 @@ def _fall_contacts(mv, c, a, tie_eps, cell, nk, ck, walls, grid, fixed, counters
                             bj = frad[j]
                             lim2 = a + bj
                             if ex * ex + ey * ey + ez * ez <= lim2 * lim2:
-                                kf = -1
-                                for kk in range(nk):
-                                    if ck.other[kk] == j and ck.sx[kk] == shx and ck.sy[kk] == shy:
-                                        kf = kk
-                                        break
+                                kf = _contact_with(j, shx, shy, ck, nk)
                                 if kf < 0:
                                     tt = sphere_contact_distance(px, py, pz, fx, fy, fz, a + bj, vx, vy, vz)
                                     if tt <= best + tie_eps:
@@ -808,7 +805,7 @@ def _new_contacts(c, a, nk, ntie, ev, step, prm, walls, fixed, counters, ck, tie
     fpos, frad = fixed.pos, fixed.rad
     cx, cy, cz = c
     px, py, pz = cx + 0.0, cy + 0.0, cz + 0.0
-    n_new = 0
+    n_new = np.int64(0)  # not a literal: _contact_with would be compiled for Literal[int](0) too
     lim_touch = prm.tol_touch * a
     for kk in range(nk):
         j = ck.other[kk]
@@ -829,11 +826,7 @@ def _new_contacts(c, a, nk, ntie, ev, step, prm, walls, fixed, counters, ck, tie
         tsx, tsy = ties[qq, 1], ties[qq, 2]
         # a contact that opened and closes again within the motion is still in the list (its
         # gap is within the touch tolerance): record it once
-        dup = False
-        for kk in range(n_old):
-            if ck.other[kk] == j and ck.sx[kk] == tsx and ck.sy[kk] == tsy:
-                dup = True
-        if dup:
+        if _contact_with(j, tsx, tsy, ck, n_old) >= 0:
             continue
         ck.other[nk], ck.sx[nk], ck.sy[nk] = j, tsx, tsy
         if j >= 0:
@@ -991,15 +984,7 @@ def run_spheres(k0, k1, seed, prm, tpl, box, drops, grid, fixed, bodies, log, ck
                     lim, lim_ev = _rotation_limit(kind, g1, g2, mv, (cx, cy, cz), nk, ck, pv)
                     step, ntie = _rotation_contacts(mv, g1, g2, (cx, cy, cz), a, lim, tie_eps, cell, nk, ck, walls,
                                                     grid, fixed, counters, ties)
-                    if step <= lim:
-                        ev = EV_CONTACT
-                    else:
-                        # ties within round-off after the limit are kept (added if they touch)
-                        if not math.isfinite(step):
-                            ntie = 0
-                        step, ev = lim, lim_ev
-                        if not math.isfinite(step):
-                            step = TWO_PI
+                    step, ev, ntie = rotation_event(step, ntie, lim, lim_ev)
                 else:
                     status, step, ntie = _fall_contacts(mv, (cx, cy, cz), a, tie_eps, cell, nk, ck, walls, grid, fixed,
                                                         counters, ties)
