@@ -61,6 +61,7 @@ __all__ = [
     "rain_sequence",
     "entry_rounds",
     "round_placement",
+    "entry_poses",
     "simulated_time_limit",
     "ROUND_MODES",
     "assemble_packing",
@@ -846,6 +847,10 @@ def random_placement(scene, plan: InsertionPlan, species: list[Species], body_sp
     return pos, quats
 
 
+#: random stream of the entry poses (a constant so that both engines draw the same ones)
+ENTRY_STREAM = 0x7ADE
+
+
 def round_placement(scene, plan: InsertionPlan, species: list[Species], body_species: np.ndarray,
                     rng: np.random.Generator):
     """Entry poses for the rounds of ``insertion="top"``/``"batch"``, scene units.
@@ -864,6 +869,16 @@ def round_placement(scene, plan: InsertionPlan, species: list[Species], body_spe
     for idx in entry_rounds(plan, len(body_species)):
         offsets[idx], quats[idx] = random_placement(scene, layer, species, body_species[idx], rng)
     return offsets, quats
+
+
+def entry_poses(scene, settings: DEMSettings, plan: InsertionPlan, species: list[Species],
+                body_species: np.ndarray):
+    """The entry poses of ``insertion="top"``/``"batch"`` that both engines use: the offsets and
+    quaternions of :func:`round_placement`, drawn from the scene's engine seed, so that LIGGGHTS and
+    YADE enter the same body at the same place above the bed top, turned the same way.  The
+    offsets span the whole base on periodic axes."""
+    rng = np.random.default_rng([settings.engine_seed(scene), ENTRY_STREAM])
+    return round_placement(scene, plan, species, body_species, rng)
 
 
 def rain_sequence(scene, plan: InsertionPlan, species: list[Species], body_species: np.ndarray,

@@ -132,3 +132,24 @@ def test_each_round_enters_the_gap_above_the_bed_top_at_the_entry_speed(runs, en
     final_top = float(np.max(packing.sphere_centers[:, 2] + packing.sphere_radii)) * L
     assert abs(tops[-1] - final_top) <= extent
     assert packing.n_bodies == scene.count
+
+
+@pytest.mark.dem
+def test_both_engines_enter_the_first_round_identically(runs):
+    """The first round enters above the bare floor in both programs, so the same entry poses give
+    the same lowest entering sphere (within one step of motion)."""
+    for engine in ("liggghts", "yade"):
+        if not plugins.get_engine(engine).available():
+            pytest.skip(plugins.get_engine(engine).unavailable_reason())
+        if isinstance(runs[engine], Exception):
+            raise runs[engine]
+    lig = _liggghts_rounds(runs["liggghts"][1])
+    yade = _yade_rounds(runs["yade"][1])
+    scene = _scene()
+    settings = DEMSettings()
+    plan, species, _ = _plan(scene, settings)
+    dt = time_step(scene, settings, species, plan)["dt"]
+    slack = 2.0 * (settings.insert_velocity + GRAVITY * dt) * dt
+    assert lig[0][1] == yade[0][1] == pytest.approx(plan.base_top * scene.length_unit)
+    assert lig[0][2] == yade[0][2]
+    assert lig[0][3] == pytest.approx(yade[0][3], abs=slack)

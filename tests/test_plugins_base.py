@@ -284,6 +284,38 @@ def test_yade_round_placement_does_not_overlap_within_a_round(mode, shape):
         assert dist.min() >= 2 * rb
 
 
+@pytest.mark.parametrize("shape, count", [("tetrapod:2", 30), ("sphere", 120)])
+def test_both_engines_enter_every_body_at_the_same_pose_over_the_whole_periodic_base(shape, count):
+    """The decks of a round protocol carry the same entry pose for every body: LIGGGHTS' region
+    and orientation of each body's insertion fix against YADE's offsets and quaternions, and the
+    centres cover the base up to its edges (LIGGGHTS' own placement kept them a bounding radius
+    inside every face, periodic ones included)."""
+    sc = _scene(shape, count)
+    deck, _ = build_deck(sc)
+    _, d = build_script(sc)
+    L = sc.length_unit
+    off_yade = np.array(d["params"]["body_offset"]) / L
+    q_yade = np.array(d["params"]["body_quat"])
+    regions, quats = {}, {}
+    for line in deck.splitlines():
+        w = line.split()
+        if line.startswith("region entry_"):
+            i = int(w[1].split("_")[1])
+            regions[i] = 0.5 * (float(w[3]) + float(w[4])) / L, 0.5 * (float(w[5]) + float(w[6])) / L
+        elif line.startswith("fix entry_") and "orientation constant" in line:
+            k = w.index("constant", w.index("orientation"))
+            quats[int(w[1].split("_")[1])] = [float(v) for v in w[k + 1:k + 5]]
+    assert sorted(regions) == list(range(count)) == sorted(quats)
+    xy = np.array([regions[i] for i in range(count)])
+    assert np.allclose(xy, off_yade[:, :2], atol=1e-6)
+    q_lig = np.array([quats[i] for i in range(count)])
+    assert np.allclose(np.abs(np.sum(q_lig * q_yade, axis=1)), 1.0, atol=1e-12)
+    rb = sc.templates[0].bounding_radius
+    base = sc.base[0]
+    assert xy.min() < rb and xy.max() > base - rb    # entries reach the periodic edges
+    assert "insert/rate/region" not in deck
+
+
 # ------------------------------------------------------------------------ read-back checks
 def _fake_bed(sc, pos_perturb=0.0):
     """Spheres of a valid resting layout of the scene's bodies (SI), for assemble_packing."""

@@ -14,8 +14,9 @@ What the deck contains, and what it leaves out:
   inserted single spheres) only when a sphere species exists;
 * rolling friction (``epsd``) only when the material has some;
 * insertion: rounds (``top``, ``batch``): before each round the bed top is read from a
-  ``reduce max`` of the sphere tops of the slow body spheres, a region is defined from it and
-  ``insert/rate/region`` (one fix per species, all its bodies at the next step) fills it; each round
+  ``reduce max`` of the sphere tops of the slow body spheres, and each body of the round enters at
+  its pose of :func:`plugins.dem.entry_poses` above it (the poses YADE uses; one ``insert/pack`` per
+  body, all of them at the next step); each round
   prints ``SDBD_ROUND k z_top n_atoms z_min_centre vz_cm`` for the entering atoms.  Or
   ``insert/rate/region`` (rain, one body per insertion event);
 * a settle loop of short ``run`` commands checking the kinetic energy (translational plus
@@ -32,7 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from ..base import DEMSettings, EngineError
-from ..dem import (GRAVITY, ROUND_MODES, START_FILE, start_settle_delay, end_criterion, engine_restitution, entry_rounds, insertion_plan,
+from ..dem import (GRAVITY, ROUND_MODES, START_FILE, start_settle_delay, end_criterion, engine_restitution, entry_poses, entry_rounds, insertion_plan,
                    mass_properties, overlap_sample_steps, settle_speed, species_plan, time_step)
 
 __all__ = ["build_deck", "write_deck", "DUMP_FILE", "DECK_FILE", "INFO_FILE", "next_prime"]
@@ -91,38 +92,56 @@ def _round_variables(add, plan, L: float):
     add("variable vz_entering equal c_entering_vz/(c_entering_n+(c_entering_n==0))")
 
 
-def _rounds(add, scene, plan, species, body_species, seed: int, v0: float, dt: float, shape_xy: str) -> dict:
-    """Deck lines of the insertion rounds (unrolled); returns what the deck.json records."""
+def _rounds(add, scene, plan, species, body_species, seed: int, v0: float, dt: float, settings) -> dict:
+    """Deck lines of the insertion rounds (unrolled); returns what the deck.json records.
+
+    Every body enters at its pose of :func:`plugins.dem.entry_poses` (the poses YADE uses): one
+    ``insert/pack`` of one body, ``orientation constant``, in a block of half width
+    :data:`START_REGION_HALF_WIDTH` around its centre, at its offset above the bed top measured
+    before the round.  (LIGGGHTS' own random placement, ``all_in yes``, keeps a centre one
+    bounding radius inside every face of the region, periodic faces included: on a periodic base
+    it left a margin of one bounding radius along every edge without entries.)
+    """
     L = scene.length_unit
+    h = START_REGION_HALF_WIDTH
     steps = max(1, int(math.ceil(plan.round_time / dt)))
+    offsets, quats = entry_poses(scene, settings, plan, species, body_species)
+    base_z = plan.entry_gap + 0.5 * plan.extent          # scene units above the bed top
+    s3 = next_prime(30011 + seed % 100000)
     counts = []
     for k, idx in enumerate(entry_rounds(plan, len(body_species))):
         add(f"# round {k}: {len(idx)} bodies")
         if k:   # before the first round the bed top is the floor (v_round_top's first value)
             add("variable round_top equal ${ztop}")
-        add(f"region round_{k} {shape_xy} ${{round_lo}} ${{round_hi}} units box")
-        per = np.bincount(body_species[idx], minlength=len(species))
         fixes = []
-        for sp in species:
-            if per[sp.index] == 0:
-                continue
+        for i in idx:
+            sp = species[int(body_species[i])]
             tid = sp.index + 1
             grp = "mobile_spheres" if sp.is_sphere else "all"
-            s3 = next_prime(30011 + seed % 100000 + 107 * tid + 7919 * k)
-            # insert/rate/region counts the bodies it inserted itself (insert/pack would count a
-            # body of an earlier round still in the region): all of them at the next step
-            n = int(per[sp.index])
-            add(f"fix insert_{tid} {grp} insert/rate/region {_insert_keywords(s3, tid, v0)} nparticles {n} "
-                f"particlerate {_g(n / dt)} insert_every 1 region round_{k} ntry_mc 10000")
-            fixes.append(f"insert_{tid}")
+            lo = np.array(offsets[i], dtype=float) - h
+            for ax in (0, 1):
+                if scene.periodic[ax]:
+                    lo[ax] = min(max(lo[ax], 0.0), scene.base[ax] - 2 * h)
+            z_lo = (base_z + lo[2]) * L
+            q = np.asarray(quats[i], dtype=float)
+            q = q / math.sqrt(float(np.dot(q, q)))
+            add(f"variable entry_lo equal v_round_top+{_g(z_lo)}")
+            add(f"variable entry_hi equal v_round_top+{_g(z_lo + 2 * h * L)}")
+            add(f"region entry_{i} block {_g(lo[0] * L)} {_g((lo[0] + 2 * h) * L)} {_g(lo[1] * L)} "
+                f"{_g((lo[1] + 2 * h) * L)} ${{entry_lo}} ${{entry_hi}} units box volume_limit 1e-40")
+            add(f"fix entry_{i} {grp} insert/pack seed {s3} distributiontemplate dist_{tid} vel constant 0.0 0.0 "
+                f"{_g(-v0)} orientation constant {' '.join(_g(v) for v in q)} overlapcheck no all_in no "
+                f"insert_every once region entry_{i} particles_in_region 1 ntry_mc 1001")
+            fixes.append(f"entry_{i}")
         add("run 1")
         add(f'print "SDBD_ROUND {k} ${{round_top}} ${{n_entering}} ${{zmin_entering}} ${{vz_entering}}"')
         for f in fixes:
             add(f"unfix {f}")
         add(f"run {steps} post no")   # set up again: the insertion fixes changed
         add('print "SDBD_CHECK ${natoms} ${ketot} 0 ${moving}"')   # progress during the rounds
-        counts.append(per.tolist())
+        counts.append(np.bincount(body_species[idx], minlength=len(species)).tolist())
     return {"round_steps": steps, "round_time_s": steps * dt, "species_per_round": counts,
+            "entry": "entry_poses (the same as YADE's)",
             "round_log": "SDBD_ROUND k z_top n_atoms z_min_centre vz_cm (SI)"}
 
 
@@ -418,7 +437,7 @@ def build_deck(scene, settings: DEMSettings | None = None, start=None) -> tuple[
         add(f"run {delay} post no")
     round_info = {}
     if rounds:
-        round_info = _rounds(add, scene, plan, species, body_species, seed, v0, dt, shape_xy)
+        round_info = _rounds(add, scene, plan, species, body_species, seed, v0, dt, settings)
     add(f'print "SDBD_INSERTED ${{natoms}} of {n_atoms_total} atoms"')
     if rounds:
         add(f'if "${{natoms}} < {n_atoms_total}" then "print \'SDBD_INSERT_SHORT ${{natoms}} {n_atoms_total}\'" '

@@ -7,7 +7,7 @@ wall code for a scene without walls, no clump code for spheres, no rain code for
 rolling-resistance law without rolling friction.
 
 Insertion ``top``/``batch``: a ``PyRunner`` enters one round every ``round_every`` steps at the
-poses drawn by :func:`plugins.dem.round_placement`, shifted to ``entry_gap`` above the bed top it
+poses of :func:`plugins.dem.entry_poses` (the same as LIGGGHTS'), shifted to ``entry_gap`` above the bed top it
 measures first (the highest sphere top among slow body spheres), and records each round in
 ``result.json`` (``rounds``).
 
@@ -39,7 +39,7 @@ import numpy as np
 
 from ..base import DEMSettings, EngineError
 from ..dem import (GRAVITY, ROUND_MODES, START_FILE, start_settle_delay, end_criterion, engine_restitution, insertion_plan, mass_properties,
-                   overlap_sample_steps, rain_sequence, round_placement, settle_speed, simulated_time_limit,
+                   overlap_sample_steps, rain_sequence, entry_poses, ENTRY_STREAM, settle_speed, simulated_time_limit,
                    species_plan, time_step)
 
 __all__ = ["build_script", "write_script", "SCRIPT_FILE", "PARAMS_FILE", "RESULT_FILE", "SPHERES_FILE"]
@@ -443,14 +443,14 @@ def build_script(scene, settings: DEMSettings | None = None, start=None) -> tupl
     plan = insertion_plan(scene, settings, species, start)
     ts = time_step(scene, settings, species, plan)
     dt = ts["dt"]
-    rng = np.random.default_rng([settings.engine_seed(scene), 0x7ADE])
+    rng = np.random.default_rng([settings.engine_seed(scene), ENTRY_STREAM])   # rain
     rounds = start is None and settings.insertion in ROUND_MODES
     times = None
     v0 = settings.insert_velocity if start is None else 0.0
     if start is not None:
         pos, quat = start.com, start.quat
     elif rounds:
-        pos, quat = round_placement(scene, plan, species, body_species, rng)
+        pos, quat = entry_poses(scene, settings, plan, species, body_species)
     else:
         pos, quat, times = rain_sequence(scene, plan, species, body_species, rng, settings.insert_velocity)
     check_steps = max(1, int(round(settings.check_interval / dt)))
