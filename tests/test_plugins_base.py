@@ -316,6 +316,18 @@ def test_both_engines_enter_every_body_at_the_same_pose_over_the_whole_periodic_
     assert "insert/rate/region" not in deck
 
 
+def test_liggghts_box_holds_every_fixed_sphere_of_a_tall_cylinder():
+    """create_atoms skips an atom outside the box without a word: the box must reach the top of
+    a tiled cylinder wall even when the poured bed stays far below it."""
+    sc = Scene.cylinder_container(parse_shape("rod:3"), 30, radius=4.0, height=40.0, seed=2)
+    deck, _ = build_deck(sc)
+    box = next(line.split() for line in deck.splitlines() if line.startswith("region domain block"))
+    z_hi = float(box[8]) / sc.length_unit
+    assert len(sc.fixed_radii) > 0
+    assert z_hi >= float(np.max(sc.fixed_centers[:, 2] + sc.fixed_radii))
+    assert deck.count("create_atoms") == len(sc.fixed_radii)
+
+
 # ------------------------------------------------------------------------ read-back checks
 def _fake_bed(sc, pos_perturb=0.0):
     """Spheres of a valid resting layout of the scene's bodies (SI), for assemble_packing."""

@@ -293,8 +293,11 @@ def build_deck(scene, settings: DEMSettings | None = None, start=None) -> tuple[
         else:
             lo[ax], hi[ax] = -2.0 * rb_max, scene.base[ax] * L + 2.0 * rb_max
     z_fixed_lo = float(np.min(scene.fixed_centers[:, 2] - scene.fixed_radii)) if n_fixed else 0.0
+    # the box holds every fixed sphere: create_atoms silently skips one outside it (a tiled
+    # cylinder wall taller than the poured bed)
+    z_fixed_hi = float(np.max(scene.fixed_centers[:, 2] + scene.fixed_radii)) if n_fixed else 0.0
     lo[2] = (min(0.0, z_fixed_lo) * L) - 2.0 * rb_max
-    hi[2] = plan.domain_top * L + 2.0 * rb_max
+    hi[2] = max(plan.domain_top, z_fixed_hi) * L + 2.0 * rb_max
     add(f"region domain block {_g(lo[0])} {_g(hi[0])} {_g(lo[1])} {_g(hi[1])} {_g(lo[2])} {_g(hi[2])} units box")
     add(f"create_box {n_types} domain")
     add(f"neighbor {_g(r_min)} bin")
