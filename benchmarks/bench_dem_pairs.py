@@ -65,7 +65,7 @@ def cloud(scene, seed: int, fill: float) -> Packing:
     lx, ly = scene.base
     height = scene.count * (2 * rb) ** 3 / (fill * lx * ly)
     rng = np.random.default_rng([seed, 0xC10D])
-    centres, radii, coms, quats = [], [], [], []
+    coms, quats = [], []
     placed_c, placed_r = np.zeros((0, 3)), np.zeros(0)
     for _ in range(200 * scene.count + 10_000):
         if len(coms) == scene.count:

@@ -103,7 +103,6 @@ def _rounds(add, scene, plan, species, body_species, seed: int, v0: float, dt: f
     it left a margin of one bounding radius along every edge without entries.)
     """
     L = scene.length_unit
-    h = START_REGION_HALF_WIDTH
     steps = max(1, int(math.ceil(plan.round_time / dt)))
     offsets, quats = entry_poses(scene, settings, plan, species, body_species)
     base_z = plan.entry_gap + 0.5 * plan.extent          # scene units above the bed top
@@ -115,23 +114,12 @@ def _rounds(add, scene, plan, species, body_species, seed: int, v0: float, dt: f
             add("variable round_top equal ${ztop}")
         fixes = []
         for i in idx:
-            sp = species[int(body_species[i])]
-            tid = sp.index + 1
-            grp = "mobile_spheres" if sp.is_sphere else "all"
-            lo = np.array(offsets[i], dtype=float) - h
-            for ax in (0, 1):
-                if scene.periodic[ax]:
-                    lo[ax] = min(max(lo[ax], 0.0), scene.base[ax] - 2 * h)
+            lo = _pose_block(offsets[i], scene)
             z_lo = (base_z + lo[2]) * L
-            q = np.asarray(quats[i], dtype=float)
-            q = q / math.sqrt(float(np.dot(q, q)))
             add(f"variable entry_lo equal v_round_top+{_g(z_lo)}")
-            add(f"variable entry_hi equal v_round_top+{_g(z_lo + 2 * h * L)}")
-            add(f"region entry_{i} block {_g(lo[0] * L)} {_g((lo[0] + 2 * h) * L)} {_g(lo[1] * L)} "
-                f"{_g((lo[1] + 2 * h) * L)} ${{entry_lo}} ${{entry_hi}} units box volume_limit 1e-40")
-            add(f"fix entry_{i} {grp} insert/pack seed {s3} distributiontemplate dist_{tid} vel constant 0.0 0.0 "
-                f"{_g(-v0)} orientation constant {' '.join(_g(v) for v in q)} overlapcheck no all_in no "
-                f"insert_every once region entry_{i} particles_in_region 1 ntry_mc 1001")
+            add(f"variable entry_hi equal v_round_top+{_g(z_lo + 2 * START_REGION_HALF_WIDTH * L)}")
+            _insert_at_pose(add, f"entry_{i}", species[int(body_species[i])], lo, "${entry_lo}", "${entry_hi}",
+                            -v0, quats[i], s3, L)
             fixes.append(f"entry_{i}")
         add("run 1")
         add(f'print "SDBD_ROUND {k} ${{round_top}} ${{n_entering}} ${{zmin_entering}} ${{vz_entering}}"')
@@ -157,24 +145,38 @@ def _start_lines(add, start, species, scene, seed: int) -> None:
     against the given poses (``start.dump``).
     """
     L = scene.length_unit
-    h = START_REGION_HALF_WIDTH
     s3 = next_prime(30011 + seed % 100000)
     add(f"# {len(start.body_species)} bodies at given poses (one insertion fix each), at rest")
     for k, (sp_i, c, q) in enumerate(zip(start.body_species, start.com, start.quat)):
-        sp = species[int(sp_i)]
-        tid = sp.index + 1
-        grp = "mobile_spheres" if sp.is_sphere else "all"
-        lo = np.array(c, dtype=float) - h
-        for ax in (0, 1):
-            if scene.periodic[ax]:
-                lo[ax] = min(max(lo[ax], 0.0), scene.base[ax] - 2 * h)
-        hi = lo + 2 * h
-        qn = np.asarray(q, dtype=float) / math.sqrt(float(np.dot(q, q)))
-        add(f"region start_{k} block {_g(lo[0] * L)} {_g(hi[0] * L)} {_g(lo[1] * L)} {_g(hi[1] * L)} "
-            f"{_g(lo[2] * L)} {_g(hi[2] * L)} units box volume_limit 1e-40")
-        add(f"fix start_{k} {grp} insert/pack seed {s3} distributiontemplate dist_{tid} vel constant 0.0 0.0 0.0 "
-            f"orientation constant {' '.join(_g(v) for v in qn)} overlapcheck no all_in no insert_every once "
-            f"region start_{k} particles_in_region 1 ntry_mc 1001")
+        lo = _pose_block(c, scene)
+        hi = lo + 2 * START_REGION_HALF_WIDTH
+        _insert_at_pose(add, f"start_{k}", species[int(sp_i)], lo, _g(lo[2] * L), _g(hi[2] * L), 0.0, q, s3, L)
+
+
+def _pose_block(center, scene) -> np.ndarray:
+    """Low corner (scene units) of the block of half width :data:`START_REGION_HALF_WIDTH` that
+    one body is inserted in at ``center``, kept inside the box on periodic axes."""
+    h = START_REGION_HALF_WIDTH
+    lo = np.array(center, dtype=float) - h
+    for ax in (0, 1):
+        if scene.periodic[ax]:
+            lo[ax] = min(max(lo[ax], 0.0), scene.base[ax] - 2 * h)
+    return lo
+
+
+def _insert_at_pose(add, name: str, sp, lo, z_lo: str, z_hi: str, vz: float, quat, seed: int, L: float) -> None:
+    """Region ``name`` (the block at ``lo``; its z bounds are deck text, SI) and the ``insert/pack``
+    fix ``name`` that enters one body of species ``sp`` there at the next step, turned by ``quat``
+    (``w x y z``) about its centre of mass, moving at ``vz`` m/s along z, without overlap check."""
+    h = START_REGION_HALF_WIDTH
+    tid = sp.index + 1
+    grp = "mobile_spheres" if sp.is_sphere else "all"
+    q = np.asarray(quat, dtype=float) / math.sqrt(float(np.dot(quat, quat)))
+    add(f"region {name} block {_g(lo[0] * L)} {_g((lo[0] + 2 * h) * L)} {_g(lo[1] * L)} {_g((lo[1] + 2 * h) * L)} "
+        f"{z_lo} {z_hi} units box volume_limit 1e-40")
+    add(f"fix {name} {grp} insert/pack seed {seed} distributiontemplate dist_{tid} vel constant 0.0 0.0 {_g(vz)} "
+        f"orientation constant {' '.join(_g(v) for v in q)} overlapcheck no all_in no insert_every once "
+        f"region {name} particles_in_region 1 ntry_mc 1001")
 
 
 def preamble_lines(periodic) -> list[str]:

@@ -443,7 +443,6 @@ def build_script(scene, settings: DEMSettings | None = None, start=None) -> tupl
     plan = insertion_plan(scene, settings, species, start)
     ts = time_step(scene, settings, species, plan)
     dt = ts["dt"]
-    rng = np.random.default_rng([settings.engine_seed(scene), ENTRY_STREAM])   # rain
     rounds = start is None and settings.insertion in ROUND_MODES
     times = None
     v0 = settings.insert_velocity if start is None else 0.0
@@ -452,6 +451,7 @@ def build_script(scene, settings: DEMSettings | None = None, start=None) -> tupl
     elif rounds:
         pos, quat = entry_poses(scene, settings, plan, species, body_species)
     else:
+        rng = np.random.default_rng([settings.engine_seed(scene), ENTRY_STREAM])
         pos, quat, times = rain_sequence(scene, plan, species, body_species, rng, settings.insert_velocity)
     check_steps = max(1, int(round(settings.check_interval / dt)))
     # the settle checks run from the start: the rounds' time is added to max_time
