@@ -76,11 +76,9 @@ def _insert_keywords(seed: int, tid: int, v0: float) -> str:
 
 
 def _round_variables(add, plan, L: float):
-    """Region bounds of a round (from ``v_round_top``) and the reductions over its atoms."""
-    # the region of a round holds whole bodies: from entry_gap above the bed top up to the top
-    # of the layer of centres plus one bounding radius
+    """The atoms entering a round (above ``entry_gap`` over ``v_round_top``) and the reductions
+    over them that its ``SDBD_ROUND`` line prints."""
     add(f"variable round_lo equal v_round_top+{_g(plan.entry_gap * L)}")
-    add(f"variable round_hi equal v_round_top+{_g((plan.entry_gap + plan.entry_layer + plan.extent) * L)}")
     add("variable is_entering atom (z>v_round_lo)*v_is_body")
     add("compute entering_n all reduce sum v_is_entering")
     add("variable z_entering atom z*v_is_entering+(1-v_is_entering)*1.0e30")
