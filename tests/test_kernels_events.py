@@ -20,12 +20,18 @@ from hypothesis import HealthCheck, assume, event, given, settings
 from hypothesis import strategies as st
 
 import naive
-from sdbd._kernels import events as EV
-from sdbd._kernels import grid as GR
-from sdbd._kernels import motion as MO
-from sdbd._kernels import rng as RNG
+from compiled import compiled
+from sdbd._kernels import events as _events
+from sdbd._kernels import grid as _grid
+from sdbd._kernels import motion as _motion
+from sdbd._kernels import rng as _rng
 from sdbd._kernels import state as S
 from test_kernels_motion import TOL, TRIAL, Body, bodies, pockets
+
+EV = compiled(_events)
+GR = compiled(_grid)
+MO = compiled(_motion)
+RNG = compiled(_rng)
 
 TWO_PI = 2 * math.pi
 EX = 40
@@ -429,8 +435,9 @@ from sdbd._kernels import spheres as SPH  # noqa: E402
 @pytest.mark.parametrize("shape, fast", [("sphere", True), ("sphere", False), ("rod:3", False)])
 def test_deposition_loops_run_as_plain_python(monkeypatch, shape, fast):
     """``loop.run`` and ``spheres.run_spheres`` executed as plain Python (``.py_func``; the
-    helpers they call stay compiled) build the same bed as the compiled loops. Under
-    ``NUMBA_DISABLE_JIT=1`` both sides are Python and this covers the loops' source."""
+    steps they call stay compiled, reached through trampolines) build the same bed as the
+    compiled loops. Under ``NUMBA_DISABLE_JIT=1`` both sides are Python and this covers the
+    loops' source."""
     if fast and hasattr(SPH.run_spheres, "py_func"):
         pytest.skip("run_spheres keeps its random stream in a uint64 scalar, which crosses the jit "
                     "boundary as a Python int: only meaningful with NUMBA_DISABLE_JIT=1")
@@ -439,6 +446,10 @@ def test_deposition_loops_run_as_plain_python(monkeypatch, shape, fast):
     ref = sdbd.deposit(sc, fast_path=fast)
     monkeypatch.setattr(LOOP, "run", naive.pyfunc(LOOP.run))
     monkeypatch.setattr(SPH, "run_spheres", naive.pyfunc(SPH.run_spheres))
+    for module in (LOOP, SPH, _rng):  # the steps the plain-Python loops call
+        view = compiled(module)
+        for name in view.step_names():
+            monkeypatch.setattr(module, name, getattr(view, name))
     with warnings.catch_warnings():
         # the counter-based streams wrap uint64 on purpose; numpy scalars warn about it
         warnings.simplefilter("ignore", RuntimeWarning)

@@ -24,9 +24,13 @@ import numpy as np
 import pytest
 from hypothesis import assume, event, example, given, settings
 from hypothesis import strategies as st
+from numba.core.registry import CPUDispatcher
 
 import naive
-from sdbd._kernels import geometry as G
+from compiled import Trampoline, compiled
+from sdbd._kernels import geometry as _geometry
+
+G = compiled(_geometry)
 
 TWO_PI = 2 * math.pi
 EX = 300  # examples per hypothesis test (the module runs in ~30 s)
@@ -678,6 +682,19 @@ def test_translation_invariance_of_kernels():
             b0 = G.bottom_angle(*c, *o, *u, TWO_PI)
             b1 = G.bottom_angle(*(c + shift), *(o + shift), *u, TWO_PI)
             assert (math.isinf(b0) and math.isinf(b1)) or abs(b0 - b1) < 1e-9
+
+
+def test_the_view_runs_the_compiled_step():
+    """``G.f`` (``tests/compiled.py``) runs the step's machine code through a trampoline, which
+    compiles the step; the step called directly from Python runs its plain-Python function."""
+    step = _geometry.cross
+    if not isinstance(step, CPUDispatcher):  # NUMBA_DISABLE_JIT=1: a step is a plain function
+        assert G.cross is step
+        return
+    assert isinstance(G.cross, Trampoline)
+    assert step(1.0, 0.0, 0.0, 0.0, 1.0, 0.0) == (0.0, 0.0, 1.0)
+    assert G.cross(1.0, 0.0, 0.0, 0.0, 1.0, 0.0) == (0.0, 0.0, 1.0)
+    assert step.signatures
 
 
 @pytest.mark.parametrize("fn", ["first_upcrossing", "sphere_contact_angle", "plane_contact_angle",

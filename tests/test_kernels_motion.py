@@ -20,9 +20,13 @@ from hypothesis import assume, event, example, given, settings
 from hypothesis import strategies as st
 
 import naive
-from sdbd._kernels import motion as MO
-from sdbd._kernels import rng as RNG
+from compiled import compiled
+from sdbd._kernels import motion as _motion
+from sdbd._kernels import rng as _rng
 from sdbd._kernels import state as S
+
+MO = compiled(_motion)
+RNG = compiled(_rng)
 
 TOL = 1e-9
 TRIAL = 0.01
@@ -472,13 +476,14 @@ def test_select_is_deterministic_per_stream():
         assert r1[:3] == r2[:3] and np.array_equal(r1[3], r2[3])
 
 
+@pytest.mark.filterwarnings("ignore:overflow encountered:RuntimeWarning")  # the uint64 stream wraps by design
 def test_select_py_func_agrees():
     """The plain-Python ``select`` (``.py_func``) makes the same choice, with the same motion
     and counters, as the jitted one, on bodies of one to three spheres resting on zero to
     three fixed spheres (free fall, swings, rolls in a groove, rest) and on the two tied scenes,
     where the axis or the sense is drawn from the stream."""
     rng = np.random.default_rng(5)
-    sel = naive.pyfunc(MO.select)
+    sel = naive.pyfunc(MO.select)  # the steps it calls run as plain Python too
     kinds = []
     for case in range(60):
         m = 1 + case % 3

@@ -12,13 +12,14 @@ loops (~4 % of a sphere run). Nothing relies on the exception: degenerate geomet
 axis, a zero-length chord, a body vertically above its pivot) is tested for explicitly before
 any division it would cause (see docs/model.md).
 
-The helpers of the general kernel that allocate nothing (``motion.select``, the ``events``
-searches, ``loop._draw_body``/``_place``/``_group``) are compiled without the runtime's reference
+Python calls only the entry points (``loop.run``, ``spheres.run_spheres``,
+``spheres.packing_contacts``, ``grid.insert``); every other function is a *step*
+(:mod:`sdbd._kernels._jit`): compiled without a Python wrapper and inlined by LLVM into its
+callers, so that each deposition loop is one function of machine code while numba types its
+steps one by one. The steps handed arrays that allocate nothing (``motion.select``, the
+``events`` searches, ``loop._place``, ...) are compiled without the runtime's reference
 counting (``_nrt=False``): with it, every call handed a record paid an atomic increment and
-decrement for each array in it (a fifth of a rod run; numba refuses to compile an allocation
-in such a function, so none can slip in). Two steps of an event, ``events.next_event`` and
-``loop._contacts_after``, are moreover inlined into ``loop.run`` by LLVM (``forceinline``):
-the compiled loop is one function while numba types its steps one by one.
+decrement for each array in it.
 """
 from __future__ import annotations
 

@@ -10,8 +10,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
+from ._jit import step
 from .._codes import C_CANDIDATES, C_WINDOWS, EV_BOTTOM, EV_CONTACT, EV_RELEASE, ST_CAND_FULL, ST_FELL_OUT, ST_OK
 from .geometry import (INF, TWO_PI, arc_window_box, bottom_angle, decompose, direction_release_angle, height_crossing_angle,
                        pivot_release_angle, plane_contact_angle, plane_contact_distance, plane_recontact_angle,
@@ -21,7 +21,7 @@ from .grid import depth_below, gather, search_cell
 from .motion import pivot_position
 
 
-@njit(cache=True, nogil=True, error_model="numpy", _nrt=False)
+@step(arrays=True)
 def rotation_limit(kind, g1, g2, mv, body, ck, nk, pv, fixed, walls, theta_eps):
     """Earliest release or bottom-of-arc angle of the rotation ``mv`` (kind 1, 2 or 3, keeping
     the pivots ``g1`` and ``g2`` of ``pv``) of ``body``, and which of the two it is.
@@ -86,7 +86,7 @@ def rotation_limit(kind, g1, g2, mv, body, ck, nk, pv, fixed, walls, theta_eps):
     return lim, ev
 
 
-@njit(cache=True, nogil=True, error_model="numpy", _nrt=False)
+@step(arrays=True)
 def _contact_index(i, j, sx, sy, ck, nk):
     """Index of the contact of body sphere ``i`` with ``j`` (shifted by ``sx``, ``sy``) in
     ``ck[:nk]``, -1 if it is not a current contact."""
@@ -96,7 +96,7 @@ def _contact_index(i, j, sx, sy, ck, nk):
     return -1
 
 
-@njit(cache=True, nogil=True, error_model="numpy", _nrt=False)
+@step(arrays=True)
 def _consider(t, i, j, sx, sy, best, tie_eps, ties, ntie):
     """Keep the earliest event and every event within ``tie_eps`` of it (simultaneous
     contacts) in ``ties[:ntie]``. Returns ``(best, ntie)``."""
@@ -123,7 +123,7 @@ def _consider(t, i, j, sx, sy, best, tie_eps, ties, ntie):
     return best, ntie
 
 
-@njit(cache=True, nogil=True, error_model="numpy", _nrt=False)
+@step(arrays=True)
 def rotation_contacts(mv, lim, body, kept1, kept2, ck, nk, grid, fixed, walls, cand, ties, tie_eps, counters):
     """Earliest new contact of ``body`` under the rotation ``mv`` (keeping the pivots ``kept1``
     and ``kept2``) within ``[0, lim]``, with the fixed spheres found in ``grid`` (through the
@@ -217,7 +217,7 @@ def rotation_contacts(mv, lim, body, kept1, kept2, ck, nk, grid, fixed, walls, c
     return ST_OK, best, ntie
 
 
-@njit(cache=True, nogil=True, error_model="numpy", _nrt=False)
+@step(arrays=True)
 def translation_contacts(mv, lim, body, ck, nk, grid, fixed, walls, cand, ties, tie_eps, counters):
     """Earliest new contact of ``body`` under the translation along the unit vector ``mv[1:4]``
     within ``[0, lim]`` (``lim`` may be infinite: then the search ends where the body would
@@ -293,7 +293,7 @@ def translation_contacts(mv, lim, body, ck, nk, grid, fixed, walls, cand, ties, 
     return ST_OK, best, ntie
 
 
-@njit(cache=True, nogil=True, error_model="numpy", forceinline=True)
+@step()
 def rotation_event(step, ntie, lim, lim_ev):
     """The event that ends a rotation whose first new contact is at angle ``step`` (``ntie``
     ties) and whose limit is at ``lim`` (event ``lim_ev``): the contact when it comes first,
@@ -309,10 +309,7 @@ def rotation_event(step, ntie, lim, lim_ev):
     return lim, lim_ev, ntie
 
 
-# inlined into loop.run by LLVM (forceinline) and compiled without reference counting (it
-# allocates nothing): a call handed these records would cost an atomic increment and decrement
-# of every array in them, per event
-@njit(cache=True, nogil=True, error_model="numpy", forceinline=True, _nrt=False)
+@step(arrays=True)
 def next_event(motion, body, ck, nk, pv, grid, fixed, walls, cand, ties, prm, counters):
     """The event that ends ``motion`` (``select``'s ``(kind, g1, g2, mv)``) of ``body``: the
     earliest of its limit (a release or the bottom of the arc, rotations only) and its first

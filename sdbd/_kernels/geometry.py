@@ -12,7 +12,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+
+from ._jit import step
 
 TWO_PI = 2.0 * math.pi
 INF = math.inf
@@ -27,7 +28,7 @@ _ATAN_P = (-0.3333333333333015, 0.19999999999088958, -0.14285714195261662, 0.111
 _TAN_PI_8 = math.sqrt(2.0) - 1.0
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@step()
 def atan2(y, x):
     """``math.atan2`` for finite arguments, to within 3 ulp of the result (tested against libm).
 
@@ -78,7 +79,7 @@ _PIO2_1, _PIO2_2, _PIO2_3 = 1.5707963267341256, 6.077100506303966e-11, 2.0222662
 _SINCOS_MAX = 1.0e5
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@step()
 def sincos(x):
     """``(sin x, cos x)``, each within 2 ulp of libm's (tested); libm beyond ``|x| = 1e5``.
 
@@ -114,7 +115,7 @@ def sincos(x):
     return -cs, sn
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@step()
 def first_upcrossing(a, b, c, theta_max):
     """Smallest ``θ`` in ``(0, theta_max]`` at which ``a cos θ + b sin θ + c`` crosses zero
     going from negative to positive; ``inf`` when there is none.
@@ -140,12 +141,12 @@ def first_upcrossing(a, b, c, theta_max):
     return INF
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@step()
 def cross(a0, a1, a2, b0, b1, b2):
     return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@step()
 def decompose(px, py, pz, ox, oy, oz, ux, uy, uz):
     """Split ``p - O`` into its component along the unit axis ``u`` and the rest.
 
@@ -159,7 +160,7 @@ def decompose(px, py, pz, ox, oy, oz, ux, uy, uz):
     return par, qx, qy, qz, wx, wy, wz
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@step()
 def rotate_point(px, py, pz, ox, oy, oz, ux, uy, uz, cs, sn):
     """Rotate ``p`` by the angle with cosine ``cs`` and sine ``sn`` about the unit axis ``u``
     through ``O`` (right-handed)."""
@@ -169,7 +170,7 @@ def rotate_point(px, py, pz, ox, oy, oz, ux, uy, uz, cs, sn):
             oz + par * uz + qz * cs + wz * sn)
 
 
-@njit(cache=True, nogil=True, inline="always", error_model="numpy")
+@step(ir_inline=True)
 def window_angles(t0, half):
     """``(cos θm, sin θm, cos half, sin half)`` of the search window ``[t0, t0 + 2 half]`` with
     midpoint ``θm = t0 + half``. The first window (``t0 = 0``) has ``θm = half``: one ``sincos``
@@ -181,7 +182,7 @@ def window_angles(t0, half):
     return cm, sm, ch, sh
 
 
-@njit(cache=True, nogil=True, inline="always", error_model="numpy")
+@step(ir_inline=True)
 def arc_window_box(axis, circle, rr, window, half, pad):
     """Axis-aligned box holding every point within ``pad`` of the arc ``p(θ)``, ``θ`` in
     ``[θm - half, θm + half]`` of the circle ``O + par u + q cos θ + w sin θ``
@@ -221,7 +222,7 @@ def arc_window_box(axis, circle, rr, window, half, pad):
             max(mz - ball, cz - ez), min(mz + ball, cz + ez))
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@step()
 def sphere_contact_angle(px, py, pz, qx, qy, qz, touch, ox, oy, oz, ux, uy, uz, theta_max):
     """Angle at which a sphere centred at ``p`` (rotating about axis ``u`` through ``O``)
     first touches a fixed sphere centred at ``q`` with ``|p - q| = touch``; ``inf`` if it
@@ -241,7 +242,7 @@ def sphere_contact_angle(px, py, pz, qx, qy, qz, touch, ox, oy, oz, ux, uy, uz, 
     return first_upcrossing(A, B, -C, theta_max)
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@step()
 def sphere_recontact_angle(px, py, pz, qx, qy, qz, ox, oy, oz, ux, uy, uz, theta_max):
     """For a sphere centred at ``p`` that touches a fixed sphere centred at ``q`` now (a current
     contact) and rotates about axis ``u`` through ``O``: the angle at which it closes that
@@ -269,7 +270,7 @@ def sphere_recontact_angle(px, py, pz, qx, qy, qz, ox, oy, oz, ux, uy, uz, theta
     return INF
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@step()
 def plane_recontact_angle(px, py, pz, mx, my, mz, ox, oy, oz, ux, uy, uz, theta_max):
     """:func:`sphere_recontact_angle` for a sphere touching the plane of unit normal ``m`` now:
     with the gap ``m·p(θ) - h - a`` zero at ``θ = 0`` it is
@@ -286,7 +287,7 @@ def plane_recontact_angle(px, py, pz, mx, my, mz, ox, oy, oz, ux, uy, uz, theta_
     return INF
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@step()
 def plane_contact_angle(px, py, pz, a, mx, my, mz, h, ox, oy, oz, ux, uy, uz, theta_max):
     """Angle at which a sphere (centre ``p``, radius ``a``) rotating about ``u`` through ``O``
     first touches the plane ``m·x = h`` from its positive side; ``inf`` if not within
@@ -299,7 +300,7 @@ def plane_contact_angle(px, py, pz, a, mx, my, mz, h, ox, oy, oz, ux, uy, uz, th
     return first_upcrossing(-mq, -mw, h + a - mo - par * mu, theta_max)
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@step()
 def height_crossing_angle(px, py, pz, height, ox, oy, oz, ux, uy, uz, theta_max):
     """Angle at which the point ``p`` rotating about ``u`` through ``O`` first passes *below*
     the height ``height`` (``p_z`` crossing downward)."""
@@ -307,7 +308,7 @@ def height_crossing_angle(px, py, pz, height, ox, oy, oz, ux, uy, uz, theta_max)
     return first_upcrossing(-q2, -w2, height - oz - par * uz, theta_max)
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@step()
 def bottom_angle(cx, cy, cz, ox, oy, oz, ux, uy, uz, theta_max):
     """Angle at which the point ``c`` rotating about ``u`` through ``O`` reaches the lowest
     point of its circle (``dc_z/dθ`` crossing zero upward)."""
@@ -316,7 +317,7 @@ def bottom_angle(cx, cy, cz, ox, oy, oz, ux, uy, uz, theta_max):
     return first_upcrossing(w2, -q2, 0.0, theta_max)
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@step()
 def pivot_release_angle(cx, cy, cz, px, py, pz, s1x, s1y, s1z, s2x, s2y, s2z, ux, uy, uz, theta_max):
     """Rotating about the line through pivots ``s1`` and ``s2`` (unit direction ``u``): the angle
     at which the single-pivot swing about ``s1`` starts to open the contact of the moving
@@ -337,13 +338,13 @@ def pivot_release_angle(cx, cy, cz, px, py, pz, s1x, s1y, s1z, s2x, s2y, s2z, ux
     return first_upcrossing(-q2 * cs, -w2 * cs, sz * cr - par * uz * cs, theta_max)
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@step()
 def wall_release_angle(cx, cy, cz, px, py, pz, sx, sy, sz, mx, my, mz, theta_max):
     """:func:`wall_release_angle_about` for the rotation about ``+m``."""
     return wall_release_angle_about(cx, cy, cz, px, py, pz, sx, sy, sz, mx, my, mz, mx, my, mz, theta_max)
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@step()
 def wall_release_angle_about(cx, cy, cz, px, py, pz, sx, sy, sz, mx, my, mz, ux, uy, uz, theta_max):
     """Rotating about the axis ``m`` (a wall normal) through the sphere pivot ``s``: the angle at
     which the single-pivot swing about ``s`` starts to open the contact of the sphere centred at
@@ -359,7 +360,7 @@ def wall_release_angle_about(cx, cy, cz, px, py, pz, sx, sy, sz, mx, my, mz, ux,
     return first_upcrossing(mc * q2, mc * w2, mc * par * uz - mz * cr, theta_max)
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@step()
 def direction_release_angle(px, py, pz, sx, sy, sz, dx, dy, dz, ux, uy, uz, theta_max):
     """Rotating about ``u`` through the pivot ``s``: the angle at which a translation along
     ``d`` starts to open the contact at ``s`` of the sphere centred at ``p``, i.e. the upward
@@ -369,7 +370,7 @@ def direction_release_angle(px, py, pz, sx, sy, sz, dx, dy, dz, ux, uy, uz, thet
                             par * (dx * ux + dy * uy + dz * uz), theta_max)
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@step()
 def sphere_contact_distance(px, py, pz, qx, qy, qz, touch, vx, vy, vz):
     """Distance ``t >= 0`` a sphere centred at ``p`` translates along the unit vector ``v``
     before its centre is at ``touch`` from ``q``; ``inf`` if it never gets there moving
@@ -393,7 +394,7 @@ def sphere_contact_distance(px, py, pz, qx, qy, qz, touch, vx, vy, vz):
     return cc / (-b + math.sqrt(disc))
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@step()
 def plane_contact_distance(px, py, pz, a, mx, my, mz, h, vx, vy, vz):
     """Distance a sphere translating along ``v`` travels before touching the plane ``m·x = h``."""
     mv = mx * vx + my * vy + mz * vz
@@ -406,7 +407,7 @@ def plane_contact_distance(px, py, pz, a, mx, my, mz, h, vx, vy, vz):
     return t
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@step()
 def quat_mul(a, b):
     """Hamilton product of quaternions ``(w, x, y, z)``."""
     out = np.empty(4)
@@ -417,7 +418,7 @@ def quat_mul(a, b):
     return out
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@step()
 def quat_rotate(q, vx, vy, vz):
     """Rotate the vector ``v`` by the unit quaternion ``q``."""
     w, x, y, z = q[0], q[1], q[2], q[3]

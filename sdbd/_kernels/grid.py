@@ -27,10 +27,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+
+from ._jit import entry, step
 
 
-@njit(cache=True, nogil=True, inline="always", error_model="numpy")
+@step(arrays=True, ir_inline=True)
 def level_of(gf, r):
     """The level that stores a sphere of radius ``r``."""
     lev = 0
@@ -39,7 +40,7 @@ def level_of(gf, r):
     return lev
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@step()
 def _cell(v, origin, h, n, periodic):
     """Cell index of the coordinate ``v`` on one horizontal axis: wrapped when periodic, else
     clamped to the edge cells (spheres beyond an open edge are stored there)."""
@@ -53,23 +54,23 @@ def _cell(v, origin, h, n, periodic):
     return i
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@step()
 def cell_x(gi, gf, lev, x):
     return _cell(x, gf[lev, 0], gf[lev, 3], gi[lev, 0], gi[lev, 3] != 0)
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@step()
 def cell_y(gi, gf, lev, y):
     return _cell(y, gf[lev, 1], gf[lev, 4], gi[lev, 1], gi[lev, 4] != 0)
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@step()
 def cell_z(gf, lev, z):
     iz = int(math.floor((z - gf[lev, 2]) / gf[lev, 5]))
     return iz if iz > 0 else 0
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@step()
 def fits(gi, gf, z, r):
     """``-1`` if a sphere of radius ``r`` with centre height ``z`` fits in its level's grid,
     else that level (which must grow upward first)."""
@@ -77,7 +78,7 @@ def fits(gi, gf, z, r):
     return -1 if cell_z(gf, lev, z) < gi[lev, 2] else lev
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@entry()
 def insert(gi, gf, head, nxt, col_top, pos, rad, j):
     """Insert fixed sphere ``j`` (already stored in ``pos``/``rad``) into its level. Returns
     ``-1``, or the level that must grow upward first (nothing is changed then)."""
@@ -99,7 +100,7 @@ def insert(gi, gf, head, nxt, col_top, pos, rad, j):
     return -1
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@step()
 def search_cell(gf):
     """The smallest cell edge of any level: the length of a search window."""
     cell = math.inf
@@ -108,7 +109,7 @@ def search_cell(gf):
     return cell
 
 
-@njit(cache=True, nogil=True, inline="always", error_model="numpy")
+@step(arrays=True, ir_inline=True)
 def depth_below(gf, z):
     """How far below ``z`` a downward search must go before no fixed sphere can be met:
     ``z - z0 + 2 rmax + hz`` with the lowest origin, largest radius and largest cell height of
@@ -123,7 +124,7 @@ def depth_below(gf, z):
     return z - z0 + 2.0 * rmax + hz
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@step()
 def _axis_range(lo, hi, origin, h, n, periodic):
     i0 = int(math.floor((lo - origin) / h))
     i1 = int(math.floor((hi - origin) / h))
@@ -135,7 +136,7 @@ def _axis_range(lo, hi, origin, h, n, periodic):
     return i0, i1
 
 
-@njit(cache=True, nogil=True, inline="always", error_model="numpy")
+@step(ir_inline=True)
 def wrap_index(ii, n, periodic, length):
     """Wrapped cell index ``ii % n`` and image shift ``((ii - iw) // n) * length`` of the unwrapped
     cell index ``ii`` (``0.0`` shift on a non-periodic axis), without integer division in the
@@ -152,7 +153,7 @@ def wrap_index(ii, n, periodic, length):
     return ii, 0.0
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@step()
 def gather(gi, gf, lev, head, nxt, xlo, xhi, ylo, yhi, zlo, zhi, out_idx, out_sx, out_sy, start):
     """Append to ``out_*`` (from position ``start``) every fixed sphere of level ``lev`` whose
     centre lies in a cell overlapping the box, with the periodic shift of the image met.
@@ -186,7 +187,7 @@ def gather(gi, gf, lev, head, nxt, xlo, xhi, ylo, yhi, zlo, zhi, out_idx, out_sx
     return n
 
 
-@njit(cache=True, nogil=True, inline="always", error_model="numpy")
+@step(arrays=True, ir_inline=True)
 def columns_max(col_top, off, i0, i1, j0, j1, nx, ny, perx, pery, lx, ly):
     """Highest ``col_top`` over the (unwrapped) column ranges ``[i0, i1] × [j0, j1]`` of the level
     whose columns start at ``off``; scalars in, so the single-sphere kernel inlines it without
@@ -206,7 +207,7 @@ def columns_max(col_top, off, i0, i1, j0, j1, nx, ny, perx, pery, lx, ly):
     return top
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@step()
 def column_top(gi, gf, lev, col_top, xlo, xhi, ylo, yhi):
     """Highest sphere top of level ``lev`` among the columns overlapping ``[xlo, xhi] × [ylo, yhi]``."""
     nx, ny = gi[lev, 0], gi[lev, 1]

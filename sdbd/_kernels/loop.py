@@ -11,8 +11,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
+from ._jit import entry, step
 from . import rng
 from .._codes import (C_BOTTOMS, C_CONTACT_EVENTS, C_EVENTS, C_FLOOR_ONLY, C_FROZEN_GUARD, C_GUARD, C_HANG_ONE, C_HANG_TWO,
                     C_MAX_EVENTS, C_OVERLAP, C_REDROPS, C_RELEASES, C_STICKY, EV_CONTACT, EV_RELEASE, GUARD_ERROR,
@@ -25,7 +25,7 @@ from .motion import contact_gap, displace, select
 from .state import Contacts, Moving, Pivots, Ties
 
 
-@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+@step(arrays=True)
 def _copy(dst, src):
     """``dst[:] = src`` element by element: the slice assignment would also compile numba's
     message for arrays that do not broadcast (string formatting, seconds of a cold compile)."""
@@ -33,7 +33,7 @@ def _copy(dst, src):
         dst[i] = src[i]
 
 
-@njit(cache=True, nogil=True, error_model="numpy", _nrt=False)
+@step(arrays=True)
 def _draw_body(st, tpl):
     """Draw the template and the scale of the next body from the stream ``st``."""
     u = rng.uniform(st)
@@ -54,7 +54,7 @@ def _draw_body(st, tpl):
     return t, scale
 
 
-@njit(cache=True, nogil=True, error_model="numpy", _nrt=False)
+@step(arrays=True)
 def _place(st, t, scale, q, tpl, box, grid, margin, rel, P, A, gx, gy):
     """Draw a horizontal position where the body (template ``t`` at ``scale``, orientation ``q``)
     fits in the container ``box`` (or take ``(gx, gy)`` if not NaN) and put it ``margin`` above
@@ -115,7 +115,7 @@ def _place(st, t, scale, q, tpl, box, grid, margin, rel, P, A, gx, gy):
     return True, m, cx, cy, cz
 
 
-@njit(cache=True, nogil=True, error_model="numpy", _nrt=False)
+@step(arrays=True)
 def _group(ck, nk, pv):
     """Group the contacts ``ck[:nk]`` by pivot (the other party with its periodic shift) into
     ``pv``; ``ck.group`` gets each contact's pivot. Returns the number of pivots."""
@@ -136,7 +136,7 @@ def _group(ck, nk, pv):
     return ng
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@step()
 def _apply(mv, step, body, q):
     """Move ``body`` (and its orientation ``q``) by the motion ``mv`` for ``step``."""
     P, c = body.P, body.c
@@ -154,8 +154,7 @@ def _apply(mv, step, body, q):
             q[d] = qn[d] / nrm
 
 
-# inlined into run by LLVM and compiled without reference counting, as events.next_event
-@njit(cache=True, nogil=True, error_model="numpy", forceinline=True, _nrt=False)
+@step(arrays=True)
 def _contacts_after(ev, step, body, ck, nk, ties, ntie, fixed, walls, prm, counters):
     """The contact set after a motion that ended with the event ``ev`` at ``step``: the contacts
     ``ck[:nk]`` still touching (within the touch tolerance), then those reached (``ties[:ntie]``)
@@ -165,7 +164,7 @@ def _contacts_after(ev, step, body, ck, nk, ties, ntie, fixed, walls, prm, count
     ck_sphere, ck_other, ck_sx, ck_sy = ck.sphere, ck.other, ck.sx, ck.sy
     tie_i, tie_j, tie_sx, tie_sy, tie_t = ties
     touch = prm.tol_touch
-    n_new = 0
+    n_new = np.int64(0)  # not 0: contact_gap would also be compiled for Literal[int](0)
     for kk in range(nk):
         i = ck_sphere[kk]
         gap = contact_gap(kk, body, ck, fixed, walls, P[i, 0], P[i, 1], P[i, 2])
@@ -197,8 +196,7 @@ def _contacts_after(ev, step, body, ck, nk, ties, ntie, fixed, walls, prm, count
     return nk
 
 
-# inlined: a call handed these buffers costs ~100 ns per body (numba passes each array as 7-9 scalars)
-@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+@step(arrays=True)
 def _freeze(k, t, scale, body, q, ck, nk, pv, grid, fixed, bodies, log):
     """Classify the frozen state of body ``k`` (template ``t`` at ``scale``, orientation ``q``)
     and store it: its spheres wrapped into the periodic cell, in the grid, its contacts. Returns
@@ -264,7 +262,7 @@ def _freeze(k, t, scale, body, q, ck, nk, pv, grid, fixed, bodies, log):
     return ST_OK
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@entry()
 def run(k0, k1, seed, prm, tpl, box, drops, grid, fixed, bodies, log, cand, mcap):
     """Deposit bodies ``k0 .. k1-1``. Returns ``(status, k)``: ``k`` is the first body not
     deposited. The records are those of :mod:`sdbd._kernels.state` (``cand``: the candidate

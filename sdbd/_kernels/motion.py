@@ -28,21 +28,21 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
+from ._jit import step
 from . import rng
 from .._codes import C_RANDOM_AXIS, C_SECOND_ORDER, C_TRIAL_STEP, N_COUNTERS  # noqa: F401 (sizes the counters)
 from .geometry import cross, rotate_point, sincos
 
 
-@njit(cache=True, nogil=True, inline="always", error_model="numpy")
+@step(arrays=True)
 def pivot_position(g, pv, fixed):
     """Centre of the sphere pivot ``g`` (a fixed sphere, shifted by its periodic image)."""
     j = pv.other[g]
     return fixed.pos[j, 0] + pv.sx[g], fixed.pos[j, 1] + pv.sy[g], fixed.pos[j, 2]
 
 
-@njit(cache=True, nogil=True, inline="always", error_model="numpy")
+@step(arrays=True)
 def _rref(body, ox, oy, oz):
     """The speed normalisation of a rotation about an axis through ``O``: the largest distance
     from ``O`` of the centre of mass and of the body's spheres (their far sides)."""
@@ -55,7 +55,7 @@ def _rref(body, ox, oy, oz):
     return r
 
 
-@njit(cache=True, nogil=True, inline="always", error_model="numpy")
+@step(arrays=True)
 def velocity(mv, x, y, z):
     """Velocity and acceleration of the point ``x`` under motion ``mv`` at unit parameter rate
     scaled by ``1 / rref`` (so speeds are at most 1)."""
@@ -69,7 +69,7 @@ def velocity(mv, x, y, z):
     return vx * w, vy * w, vz * w, -px * w * w, -py * w * w, -pz * w * w
 
 
-@njit(cache=True, nogil=True, inline="always", error_model="numpy")
+@step(arrays=True)
 def displace(mv, step, x, y, z):
     """Position of ``x`` after the motion by ``step`` (radians, or length for translations)."""
     if mv[0] == 0.0:
@@ -78,7 +78,7 @@ def displace(mv, step, x, y, z):
     return rotate_point(x, y, z, mv[4], mv[5], mv[6], mv[1], mv[2], mv[3], cs, sn)
 
 
-@njit(cache=True, nogil=True, inline="always", error_model="numpy")
+@step(arrays=True)
 def contact_gap(k, body, ck, fixed, walls, x, y, z):
     """Gap of contact ``k`` if its body sphere were centred at ``(x, y, z)``."""
     j = ck.other[k]
@@ -90,7 +90,7 @@ def contact_gap(k, body, ck, fixed, walls, x, y, z):
     return walls[w, 0] * x + walls[w, 1] * y + walls[w, 2] * z - walls[w, 3] - a
 
 
-@njit(cache=True, nogil=True, inline="always", error_model="numpy")
+@step(arrays=True)
 def contact_rates(mv, k, body, ck, fixed, walls):
     """First and (normalised) second derivative of the gap of contact ``k`` along ``mv``."""
     i = ck.sphere[k]
@@ -112,7 +112,7 @@ def contact_rates(mv, k, body, ck, fixed, walls):
     return g1, g2 * scale
 
 
-@njit(cache=True, nogil=True, inline="always", error_model="numpy")
+@step(arrays=True)
 def build_motion(kind, g1, g2, pv, fixed, walls, body, tol, st):
     """Build the motion of ``kind`` for pivots ``g1``, ``g2`` of ``pv``. Returns ``(ok, mv)`` with ``mv``
     a 9-tuple (see the module docstring; a tuple, so that trying candidates allocates nothing).
@@ -181,7 +181,7 @@ def build_motion(kind, g1, g2, pv, fixed, walls, body, tol, st):
     return True, (1.0, ux, uy, uz, sx, sy, sz, rref, drawn)
 
 
-@njit(cache=True, nogil=True, inline="always", error_model="numpy")
+@step(arrays=True)
 def evaluate(mv, kept1, kept2, body, ck, nk, fixed, walls, prm):
     """Is ``mv`` allowed (it lowers the centre of mass and opens every contact but those of the
     kept pivots; the tolerances are those of ``prm``, :class:`~sdbd._kernels.state.Params`)?
@@ -230,7 +230,7 @@ def evaluate(mv, kept1, kept2, body, ck, nk, fixed, walls, prm):
     return True, steep, n2, n3
 
 
-@njit(cache=True, nogil=True, inline="always", error_model="numpy")
+@step()
 def pair_kind(g1, g2, g_other):
     """Kind and ordered pivots of the motion keeping pivots ``g1`` and ``g2`` (sphere first)."""
     s1 = g_other[g1] >= 0
@@ -244,7 +244,7 @@ def pair_kind(g1, g2, g_other):
     return 5, g1, g2
 
 
-@njit(cache=True, nogil=True, error_model="numpy", _nrt=False)
+@step(arrays=True)
 def select(body, ck, nk, pv, ng, fixed, walls, prm, st, counters):
     """The steepest allowed motion of ``body`` (:class:`~sdbd._kernels.state.Moving`) with the
     contacts ``ck[:nk]`` grouped into the pivots ``pv[:ng]`` (``prm`` gives the tolerances; ties
@@ -258,8 +258,8 @@ def select(body, ck, nk, pv, ng, fixed, walls, prm, st, counters):
     best_n3 = 0
     n_single = ng
     n_total = 1 + ng + ng * (ng - 1) // 2
-    g1 = 0
-    g2 = 1
+    g1 = np.int64(0)  # not 0: pair_kind would also be compiled for Literal[int](0)
+    g2 = np.int64(1)
     for idx in range(n_total):
         if idx == 0:
             kind, a, b = 0, -1, -1
@@ -277,7 +277,7 @@ def select(body, ck, nk, pv, ng, fixed, walls, prm, st, counters):
             continue
         # a tie drawn from the stream (equally steep axes or senses) that another contact blocks:
         # the other equally steep choices are tried in a fixed order, so the body leaves the
-        # unstable equilibrium wherever it can (one evaluate call site: numba inlines it)
+        # unstable equilibrium wherever it can (one evaluate call site: LLVM inlines it once)
         n_alt = 1
         if mv[8] != 0.0:
             n_alt = 8 if kind == 1 else 2

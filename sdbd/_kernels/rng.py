@@ -10,21 +10,23 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, uint64
+from numba import uint64
+
+from ._jit import step
 
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 _M1 = np.uint64(0xBF58476D1CE4E5B9)
 _M2 = np.uint64(0x94D049BB133111EB)
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@step()
 def _mix(z):
     z = (z ^ (z >> uint64(30))) * _M1
     z = (z ^ (z >> uint64(27))) * _M2
     return z ^ (z >> uint64(31))
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@step()
 def stream(seed, body, attempt):
     """A fresh stream state (a one-element uint64 array) for ``(seed, body, attempt)``."""
     st = np.empty(1, dtype=np.uint64)
@@ -35,7 +37,7 @@ def stream(seed, body, attempt):
     return st
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@step()
 def uniform(st):
     """A double uniform on [0, 1) (53 random bits)."""
     st[0] = st[0] + _GOLDEN
@@ -43,7 +45,7 @@ def uniform(st):
     return float(z >> uint64(11)) * (1.0 / 9007199254740992.0)
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@step()
 def normal(st):
     """A standard normal deviate (Box–Muller, one of the pair)."""
     u1 = uniform(st)
@@ -51,7 +53,7 @@ def normal(st):
     return math.sqrt(-2.0 * math.log(1.0 - u1)) * math.cos(2.0 * math.pi * u2)
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@step()
 def random_quaternion(st):
     """A unit quaternion uniform on SO(3) (Shoemake's method)."""
     u1 = uniform(st)

@@ -10,8 +10,8 @@ compare them). What differs is how the work is organised:
   event select a motion (:func:`_select`), find the event that ends it (:func:`_rotation_limit`
   and :func:`_rotation_contacts`, or :func:`_fall_contacts`), apply it and update the contacts
   (:func:`_new_contacts`); freeze (:func:`_freeze`). The steps of an event are inlined by LLVM
-  (see :func:`_step`), so the compiled loop is one function, while numba types each step on its
-  own: typing and SSA passes cost more than linearly in a function's size.
+  (see :mod:`sdbd._kernels._jit`), so the compiled loop is one function, while numba types each
+  step on its own: typing and SSA passes cost more than linearly in a function's size.
 * the random stream is a scalar ``uint64`` (no one-element array per body), orientations are
   not computed (a sphere's orientation means nothing: the draws are still consumed so the
   stream is the same), nothing is allocated per body or per event.
@@ -31,8 +31,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, uint64
+from numba import uint64
 
+from ._jit import entry, step
 from .._codes import (C_BOTTOMS, C_CANDIDATES, C_CONTACT_EVENTS, C_EVENTS, C_FLOOR_ONLY, C_FROZEN_GUARD, C_GUARD, C_HANG_ONE,
                     C_HANG_TWO, C_MAX_EVENTS, C_OVERLAP, C_RANDOM_AXIS, C_REDROPS, C_RELEASES, C_SECOND_ORDER, C_STICKY,
                     C_TRIAL_STEP, C_WINDOWS, EV_BOTTOM, EV_CONTACT, EV_RELEASE, GUARD_ERROR, GUARD_REDROP,
@@ -49,20 +50,8 @@ from .rng import _GOLDEN, _M1, _M2, _mix
 _INV53 = 1.0 / 9007199254740992.0
 
 
-def _step(*, inline=False, arrays=False):
-    """The decorator of a function that only the kernel calls (no Python wrapper is built).
-
-    ``inline``: LLVM inlines it into its caller; for the steps of every event, whose calls would
-    otherwise pass every array of the records they take, field by field (a tenth of a run).
-    ``arrays``: compiled without the runtime's reference counting (``_nrt=False``; nothing here
-    allocates): with it, each call that is handed an array costs an atomic increment and
-    decrement of its count."""
-    return njit(cache=True, nogil=True, error_model="numpy", no_cpython_wrapper=True, no_cfunc_wrapper=True,
-                forceinline=inline, _nrt=not arrays)
-
-
 # ------------------------------------------------------------------ scalar random stream
-@njit(cache=True, nogil=True, error_model="numpy")
+@step()
 def stream_state(seed, body, attempt):
     """The state of ``rng.stream(seed, body, attempt)`` as a scalar."""
     z = _mix(uint64(seed) + _GOLDEN)
@@ -71,7 +60,7 @@ def stream_state(seed, body, attempt):
     return z
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@step()
 def next_uniform(s):
     """``rng.uniform`` on a scalar state: returns ``(new_state, u)``."""
     s = s + _GOLDEN
@@ -79,7 +68,7 @@ def next_uniform(s):
 
 
 # ------------------------------------------------------------ motion algebra (scalars)
-@_step()
+@step()
 def _vel(mv, x, y, z):
     """``motion.velocity`` (same arithmetic)."""
     if mv[0] == 0.0:
@@ -92,7 +81,7 @@ def _vel(mv, x, y, z):
     return vx * w, vy * w, vz * w, -px * w * w, -py * w * w, -pz * w * w
 
 
-@_step()
+@step()
 def _disp(mv, step, cs, sn, x, y, z):
     """``motion.displace`` (same arithmetic) with ``cs, sn = cos(step), sin(step)`` given: the
     loop computes them once for its trial step. (Computed here, they were hoisted out of the
@@ -102,7 +91,7 @@ def _disp(mv, step, cs, sn, x, y, z):
     return rotate_point(x, y, z, mv[4], mv[5], mv[6], mv[1], mv[2], mv[3], cs, sn)
 
 
-@_step(inline=True)
+@step()
 def _contact_normal(px, py, pz, fx, fy, fz, sx, sy):
     """Unit normal from a contact sphere (centre ``f`` shifted by ``(sx, sy)``) to ``p``, and the
     distance: the part of ``motion.contact_rates`` that does not depend on the motion (same
@@ -112,7 +101,7 @@ def _contact_normal(px, py, pz, fx, fy, fz, sx, sy):
     return nx / d, ny / d, nz / d, d
 
 
-@_step()
+@step()
 def _rates_sphere(mv, nx, ny, nz, d, bscale, vx, vy, vz, ax, ay, az):
     """``motion.contact_rates`` for a fixed-sphere contact of normal ``n`` at distance ``d``
     (:func:`_contact_normal`; same arithmetic); ``v``, ``a`` are ``_vel(mv, p)``, the same for
@@ -123,7 +112,7 @@ def _rates_sphere(mv, nx, ny, nz, d, bscale, vx, vy, vz, ax, ay, az):
     return g1, g2 * scale
 
 
-@_step()
+@step()
 def _rates_wall(mv, m0, m1, m2, bscale, vx, vy, vz, ax, ay, az):
     scale = mv[7] if mv[0] != 0.0 else bscale
     g1 = m0 * vx + m1 * vy + m2 * vz
@@ -131,12 +120,12 @@ def _rates_wall(mv, m0, m1, m2, bscale, vx, vy, vz, ax, ay, az):
     return g1, g2 * scale
 
 
-@_step()
+@step()
 def _gap_sphere(x, y, z, qx, qy, qz, a, b):
     return math.sqrt((x - qx) ** 2 + (y - qy) ** 2 + (z - qz) ** 2) - a - b
 
 
-@_step(inline=True)
+@step()
 def _build(kind, sx, sy, sz, tx, ty, tz, cx, cy, cz, px, py, pz, a, tol, s):
     """``motion.build_motion`` for kinds 0, 1, 2 and a one-sphere body. Returns
     ``(ok, mv, state)``."""
@@ -183,14 +172,14 @@ def _build(kind, sx, sy, sz, tx, ty, tz, cx, cy, cz, px, py, pz, a, tol, s):
     return True, (1.0, ux, uy, uz, sx, sy, sz, r, drawn), s
 
 
-@_step(inline=True, arrays=True)
+@step(arrays=True)
 def _copy(dst, src):
     """``dst[:] = src`` without the temporary copy numba's slice assignment allocates."""
     for q in range(src.shape[0]):
         dst[q] = src[q]
 
 
-@_step(inline=True, arrays=True)
+@step(arrays=True)
 def _contact_with(j, sx, sy, ck, nk):
     """``events._contact_index`` for one-sphere bodies: the index of the contact with ``j``
     (shifted by ``sx``, ``sy``) in ``ck[:nk]``, -1 if it is not a current contact. Compiled for
@@ -202,7 +191,7 @@ def _contact_with(j, sx, sy, ck, nk):
     return -1
 
 
-@_step(inline=True, arrays=True)
+@step(arrays=True)
 def _consider(t, j, sx, sy, best, tie_eps, ties, ntie):
     """``events._consider`` for one-sphere bodies; ``ties`` rows are ``(j, sx, sy, t)``."""
     if t > best + tie_eps:
@@ -227,7 +216,7 @@ def _consider(t, j, sx, sy, best, tie_eps, ties, ntie):
 
 
 
-@_step(inline=True, arrays=True)
+@step(arrays=True)
 def _top_layer(col_top, off, i0, i1, j0, j1, nx, ny, perx, pery, lx, ly, z0, hz, kz1):
     """``kz1`` lowered to the highest grid layer that holds a sphere centre in the columns
     ``[i0, i1] × [j0, j1]`` (columns from ``off``): every sphere centre of a column lies below its ``col_top`` (the
@@ -240,7 +229,7 @@ def _top_layer(col_top, off, i0, i1, j0, j1, nx, ny, perx, pery, lx, ly, z0, hz,
     return kt if kt < kz1 else kz1
 
 
-@_step(inline=True, arrays=True)
+@step(arrays=True)
 def _window_cells(col_top, box, level, perx, pery, lx, ly):
     """The cell ranges ``(i0, i1, j0, j1, kz0, kz1)`` of one grid level (``level``, the tuple of
     :func:`_level`) that the search box ``(xlo, xhi, ylo, yhi, zlo, zhi)`` overlaps (as
@@ -259,7 +248,7 @@ def _window_cells(col_top, box, level, perx, pery, lx, ly):
     return i0, i1, j0, j1, kz0, kz1
 
 
-@_step(inline=True, arrays=True)
+@step(arrays=True)
 def _level(gi, gf, lev):
     """One grid level's geometry: ``(nx, ny, nz, head_offset, column_offset, x0, y0, z0, hx, hy,
     hz, rmax)`` (see :mod:`sdbd._kernels.grid`)."""
@@ -268,7 +257,7 @@ def _level(gi, gf, lev):
 
 
 # ---------------------------------------------------------------- the Packing's columns
-@njit(cache=True, nogil=True, error_model="numpy")
+@entry()
 def packing_contacts(coff, other, n_fixed, body, offset, sphere, index, kind, k_sphere, k_fixed, k_wall):
     """The Packing's sphere and contact columns from the kernel's (``contact_off``,
     ``contact_other``) in one pass: the body of each sphere (itself), the CSR offsets as
@@ -302,7 +291,7 @@ def packing_contacts(coff, other, n_fixed, body, offset, sphere, index, kind, k_
 _THETA_EPS = 1e-7   # a release root below it is the event just met (events.rotation_limit)
 
 
-@_step(inline=True, arrays=True)
+@step(arrays=True)
 def _draw(s, tpl):
     """``loop._draw_body``: the template and scale of the next body; then the three draws of
     its orientation (a sphere's orientation means nothing: they are consumed so that the stream
@@ -332,7 +321,7 @@ def _draw(s, tpl):
     return s, t, scale
 
 
-@_step(inline=True, arrays=True)
+@step(arrays=True)
 def _place(s, k, attempt, a, margin, box, drops, grid):
     """``loop._place`` with one sphere at the body origin: the drop position of body ``k``,
     ``margin`` above everything below it. Returns ``(ok, s, cx, cy, cz)``; not ``ok`` when no
@@ -392,7 +381,7 @@ def _place(s, k, attempt, a, margin, box, drops, grid):
     return ok, s, cx, cy, cz
 
 
-@_step(inline=True, arrays=True)
+@step(arrays=True)
 def _group(ck, nk, pv, fpos):
     """``loop._group``: the pivots (distinct contact parties) of the ``nk`` contacts, with their
     positions, and each contact's pivot. Returns their number."""
@@ -414,7 +403,7 @@ def _group(ck, nk, pv, fpos):
     return ng
 
 
-@_step(inline=True, arrays=True)
+@step(arrays=True)
 def _evaluate(mv, kind, ga, gb, c, a, bscale, nk, ck, fixed, walls, prm, trig, best_kind, best_steep):
     """``motion.evaluate`` of the motion ``mv`` (kind 0, 1 or 2, keeping the contacts of the
     pivots ``ga``, ``gb``) for the sphere centred at ``c``: whether it descends and every other
@@ -511,7 +500,7 @@ def _evaluate(mv, kind, ga, gb, c, a, bscale, nk, ck, fixed, walls, prm, trig, b
     return allowed, mv, steep, n2, n3
 
 
-@_step(inline=True, arrays=True)
+@step(arrays=True)
 def _select(s, c, a, bscale, nk, ng, ck, pv, fixed, walls, prm, trig, counters):
     """``motion.select``: the steepest allowed motion of the sphere centred at ``c`` with ``nk``
     contacts on ``ng`` pivots: free fall, a roll on one sphere pivot, a roll on two. (With
@@ -584,7 +573,7 @@ def _select(s, c, a, bscale, nk, ng, ck, pv, fixed, walls, prm, trig, counters):
     return best_kind, bg1, bg2, best_mv, s
 
 
-@_step(inline=True, arrays=True)
+@step(arrays=True)
 def _rotation_limit(kind, g1, g2, mv, c, nk, ck, pv):
     """``events.rotation_limit`` for a sphere rolling on one pivot (kind 1) or two (kind 2):
     the earliest release or bottom-of-arc angle, and which of the two it is ``(lim, ev)``."""
@@ -618,7 +607,7 @@ def _rotation_limit(kind, g1, g2, mv, c, nk, ck, pv):
     return lim, lim_ev
 
 
-@_step(inline=True, arrays=True)
+@step(arrays=True)
 def _rotation_contacts(mv, g1, g2, c, a, lim, tie_eps, cell, nk, ck, walls, grid, fixed, counters, ties):
     """``events.rotation_contacts``: the first new contact of the sphere centred at ``c`` rolling
     by ``mv``, searched a little past the limit angle ``lim`` (a contact reached at the same
@@ -720,7 +709,7 @@ def _rotation_contacts(mv, g1, g2, c, a, lim, tie_eps, cell, nk, ck, walls, grid
     return best, ntie
 
 
-@_step(inline=True, arrays=True)
+@step(arrays=True)
 def _fall_contacts(mv, c, a, tie_eps, cell, nk, ck, walls, grid, fixed, counters, ties):
     """``events.translation_contacts``: the first new contact of the sphere centred at ``c``
     falling along ``mv``, window by window down the fall line. Returns ``(status, distance,
@@ -797,7 +786,7 @@ def _fall_contacts(mv, c, a, tie_eps, cell, nk, ck, walls, grid, fixed, counters
     return ST_OK, best, ntie
 
 
-@_step(inline=True, arrays=True)
+@step(arrays=True)
 def _new_contacts(c, a, nk, ntie, ev, step, prm, walls, fixed, counters, ck, ties):
     """The contact set after a motion ended at ``c``: the old contacts still within the touch
     tolerance, then the ``ntie`` tied new ones that touch (or that ended the motion). Returns
@@ -841,7 +830,7 @@ def _new_contacts(c, a, nk, ntie, ev, step, prm, walls, fixed, counters, ck, tie
     return ST_OK, nk
 
 
-@_step(inline=True, arrays=True)
+@step(arrays=True)
 def _freeze(k, t, scale, a, c, nk, ck, grid, fixed, bodies, log):
     """Freeze body ``k`` (template ``t``, radius ``a``) at ``c`` with its ``nk`` contacts:
     classify the resting state, store the sphere (wrapped into the periodic cell) in the grid and
@@ -927,7 +916,7 @@ def _freeze(k, t, scale, a, c, nk, ck, grid, fixed, bodies, log):
 # Compiled without the runtime's reference counting (``_nrt=False``, as every helper above;
 # nothing here allocates, the caller does): with it, every helper that is handed an array costs
 # an atomic increment and decrement per array and call.
-@njit(cache=True, nogil=True, error_model="numpy", _nrt=False)
+@entry(arrays=True)
 def run_spheres(k0, k1, seed, prm, tpl, box, drops, grid, fixed, bodies, log, ck, pv, ties):
     """Deposit single-sphere bodies ``k0 .. k1-1`` (see the module docstring): draw, place,
     descend event by event (select a motion, find the event that ends it, apply it, update the
