@@ -20,7 +20,6 @@ class Trampoline:
     """``step`` called through a jitted function that has a Python entry."""
 
     def __init__(self, step: StepDispatcher):
-        self.step = step
         self.py_func = step.py_func
         # explicit parameters, not *args: numba cannot inline a step compiled with
         # inline="always" into a function that forwards *args
