@@ -87,7 +87,7 @@ def rotation_limit(kind, g1, g2, mv, body, ck, nk, pv, fixed, walls, theta_eps):
 
 
 @step(arrays=True)
-def _contact_index(i, j, sx, sy, ck, nk):
+def contact_index(i, j, sx, sy, ck, nk):
     """Index of the contact of body sphere ``i`` with ``j`` (shifted by ``sx``, ``sy``) in
     ``ck[:nk]``, -1 if it is not a current contact."""
     for k in range(nk):
@@ -150,7 +150,7 @@ def rotation_contacts(mv, lim, body, kept1, kept2, ck, nk, grid, fixed, walls, c
     for i in range(m):
         for w in range(walls.shape[0]):
             j = -1 - w
-            k = _contact_index(i, j, 0.0, 0.0, ck, nk)
+            k = contact_index(i, j, 0.0, 0.0, ck, nk)
             if k >= 0 and (ck_group[k] == kept1 or ck_group[k] == kept2):
                 continue
             if k >= 0:
@@ -199,7 +199,7 @@ def rotation_contacts(mv, lim, body, kept1, kept2, ck, nk, grid, fixed, walls, c
                 lim2 = arc + frad[j]
                 if dx * dx + dy * dy + dz * dz > lim2 * lim2:
                     continue
-                k = _contact_index(i, j, sx, sy, ck, nk)
+                k = contact_index(i, j, sx, sy, ck, nk)
                 if k >= 0 and (ck_group[k] == kept1 or ck_group[k] == kept2):
                     continue
                 if k >= 0:
@@ -234,7 +234,7 @@ def translation_contacts(mv, lim, body, ck, nk, grid, fixed, walls, cand, ties, 
     for i in range(m):
         for w in range(walls.shape[0]):
             j = -1 - w
-            if _contact_index(i, j, 0.0, 0.0, ck, nk) >= 0:
+            if contact_index(i, j, 0.0, 0.0, ck, nk) >= 0:
                 continue
             t = plane_contact_distance(P[i, 0], P[i, 1], P[i, 2], A[i], walls[w, 0], walls[w, 1], walls[w, 2],
                                        walls[w, 3], vx, vy, vz)
@@ -280,7 +280,7 @@ def translation_contacts(mv, lim, body, ck, nk, grid, fixed, walls, cand, ties, 
                 lim2 = A[i] + frad[j]
                 if ex * ex + ey * ey + ez * ez > lim2 * lim2:
                     continue
-                if _contact_index(i, j, sx, sy, ck, nk) >= 0:
+                if contact_index(i, j, sx, sy, ck, nk) >= 0:
                     continue
                 t = sphere_contact_distance(P[i, 0], P[i, 1], P[i, 2], fpos[j, 0] + sx, fpos[j, 1] + sy, fpos[j, 2],
                                             A[i] + frad[j], vx, vy, vz)

@@ -80,6 +80,12 @@ def fits(gi, gf, z, r):
 
 @entry()
 def insert(gi, gf, head, nxt, col_top, pos, rad, j):
+    """:func:`insert_sphere`, for Python callers."""
+    return insert_sphere(gi, gf, head, nxt, col_top, pos, rad, j)
+
+
+@step(arrays=True)
+def insert_sphere(gi, gf, head, nxt, col_top, pos, rad, j):
     """Insert fixed sphere ``j`` (already stored in ``pos``/``rad``) into its level. Returns
     ``-1``, or the level that must grow upward first (nothing is changed then)."""
     lev = level_of(gf, rad[j])
@@ -98,6 +104,32 @@ def insert(gi, gf, head, nxt, col_top, pos, rad, j):
     if rad[j] > gf[lev, 8]:
         gf[lev, 8] = rad[j]
     return -1
+
+
+@step(arrays=True)
+def cell_shift(gi, gf, x, y):
+    """The periodic shift ``(sx, sy)`` that brings ``(x, y)`` into the periodic cell (``0.0`` on
+    an open axis): a frozen body is wrapped by the shift of its centre of mass."""
+    sx = 0.0
+    sy = 0.0
+    if gi[0, 3]:
+        sx = -math.floor(x / gf[0, 6]) * gf[0, 6]
+    if gi[0, 4]:
+        sy = -math.floor(y / gf[0, 7]) * gf[0, 7]
+    return sx, sy
+
+
+@step(arrays=True)
+def wrap_shifted(gi, gf, x, y, sx, sy):
+    """``(x + sx, y + sy)`` wrapped into the periodic cell: a body sphere shifted by its body's
+    :func:`cell_shift`, and wrapped again in case it lies over the cell's edge."""
+    x = x + sx
+    y = y + sy
+    if gi[0, 3]:
+        x -= math.floor(x / gf[0, 6]) * gf[0, 6]
+    if gi[0, 4]:
+        y -= math.floor(y / gf[0, 7]) * gf[0, 7]
+    return x, y
 
 
 @step()

@@ -14,23 +14,14 @@ import numpy as np
 
 from ._jit import entry, step
 from . import rng
-from .._codes import (C_BOTTOMS, C_CONTACT_EVENTS, C_EVENTS, C_FLOOR_ONLY, C_FROZEN_GUARD, C_GUARD, C_HANG_ONE, C_HANG_TWO,
-                    C_MAX_EVENTS, C_OVERLAP, C_REDROPS, C_RELEASES, C_STICKY, EV_CONTACT, EV_RELEASE, GUARD_ERROR,
-                    GUARD_REDROP, ST_CAND_FULL, ST_CONTACTS_FULL, ST_GRID_FULL, ST_GUARD,
-                    ST_GUARD_IDS_FULL, ST_NO_FIT, ST_OK, ST_SPHERES_FULL, ST_TOO_MANY_CONTACTS)
-from .events import next_event
+from .._codes import (C_EVENTS, C_MAX_EVENTS, C_STICKY, ST_CAND_FULL, ST_CONTACTS_FULL,
+                      ST_GRID_FULL, ST_NO_FIT, ST_OK, ST_SPHERES_FULL, ST_TOO_MANY_CONTACTS)
+from .bookkeeping import copy_into, count_event, count_resting_state, guard_fired, reached_joins, touches_wall
+from .events import contact_index, next_event
 from .geometry import INF, quat_mul, quat_rotate
-from .grid import column_top, fits, insert
+from .grid import cell_shift, column_top, fits, insert_sphere, wrap_shifted
 from .motion import contact_gap, displace, select
 from .state import Contacts, Moving, Pivots, Ties
-
-
-@step(arrays=True)
-def _copy(dst, src):
-    """``dst[:] = src`` element by element: the slice assignment would also compile numba's
-    message for arrays that do not broadcast (string formatting, seconds of a cold compile)."""
-    for i in range(dst.shape[0]):
-        dst[i] = src[i]
 
 
 @step(arrays=True)
@@ -179,19 +170,12 @@ def _contacts_after(ev, step, body, ck, nk, ties, ntie, fixed, walls, prm, count
             return -1
         # a contact that opened and closes again within the motion is still in the
         # list (its gap is within the touch tolerance): record it once
-        dup = False
-        for kk in range(n_old):
-            if (ck_sphere[kk] == tie_i[qq] and ck_other[kk] == tie_j[qq] and ck_sx[kk] == tie_sx[qq]
-                    and ck_sy[kk] == tie_sy[qq]):
-                dup = True
-        if dup:
+        if contact_index(tie_i[qq], tie_j[qq], tie_sx[qq], tie_sy[qq], ck, n_old) >= 0:
             continue
         ck_sphere[nk], ck_other[nk], ck_sx[nk], ck_sy[nk] = tie_i[qq], tie_j[qq], tie_sx[qq], tie_sy[qq]
         i = tie_i[qq]
         gap = contact_gap(nk, body, ck, fixed, walls, P[i, 0], P[i, 1], P[i, 2])
-        if gap < -prm.overlap_bound * A[i]:
-            counters[C_OVERLAP] += 1
-        if gap <= touch * A[i] or (ev == EV_CONTACT and tie_t[qq] == step):
+        if reached_joins(gap, A[i], ev, tie_t[qq], step, prm, counters):
             nk += 1
     return nk
 
@@ -207,46 +191,29 @@ def _freeze(k, t, scale, body, q, ck, nk, pv, grid, fixed, bodies, log):
     fpos, frad, nfix = fixed.pos, fixed.rad, fixed.n
     counters, saved = log.counters, log.saved
     ng = _group(ck, nk, pv)
-    # the states counted (docs/model.md): resting on walls alone, and resting on fewer than
-    # three sphere pivots with no wall (hanging below one pivot, hanging on or lying along two)
-    n_sphere_pivots = 0
+    n_sphere_pivots = np.int64(0)  # not 0: count_resting_state would also be compiled for Literal[int](0)
     for g in range(ng):
         if pv.other[g] >= 0:
             n_sphere_pivots += 1
-    if n_sphere_pivots == 0:
-        counters[C_FLOOR_ONLY] += 1
-    elif ng == n_sphere_pivots and ng == 1:
-        counters[C_HANG_ONE] += 1
-    elif ng == n_sphere_pivots and ng == 2:
-        counters[C_HANG_TWO] += 1
+    count_resting_state(counters, ng, n_sphere_pivots)
     # room for it?
     n0 = nfix[0]
     for i in range(m):
         lev = fits(gi, gf, P[i, 2], A[i])
         if lev >= 0:
             nfix[1] = lev
-            _copy(counters, saved)
+            copy_into(counters, saved)
             return ST_GRID_FULL
     if bodies.contact_off[k] + nk > bodies.contact_sph.shape[0]:
-        _copy(counters, saved)
+        copy_into(counters, saved)
         return ST_CONTACTS_FULL
     # wrap into the periodic cell: the centre of mass first, the spheres with it
-    sx = 0.0
-    sy = 0.0
-    if gi[0, 3]:
-        sx = -math.floor(c[0] / gf[0, 6]) * gf[0, 6]
-    if gi[0, 4]:
-        sy = -math.floor(c[1] / gf[0, 7]) * gf[0, 7]
+    sx, sy = cell_shift(gi, gf, c[0], c[1])
     for i in range(m):
-        x = P[i, 0] + sx
-        y = P[i, 1] + sy
-        if gi[0, 3]:
-            x -= math.floor(x / gf[0, 6]) * gf[0, 6]
-        if gi[0, 4]:
-            y -= math.floor(y / gf[0, 7]) * gf[0, 7]
+        x, y = wrap_shifted(gi, gf, P[i, 0], P[i, 1], sx, sy)
         fpos[n0 + i, 0], fpos[n0 + i, 1], fpos[n0 + i, 2] = x, y, P[i, 2]
         frad[n0 + i] = A[i]
-        insert(gi, gf, head, nxt, col_top, fpos, frad, n0 + i)
+        insert_sphere(gi, gf, head, nxt, col_top, fpos, frad, n0 + i)
     nfix[0] = n0 + m
     bodies.tpl[k] = t
     bodies.scale[k] = scale
@@ -271,12 +238,11 @@ def run(k0, k1, seed, prm, tpl, box, drops, grid, fixed, bodies, log, cand, mcap
 
     ``drops.xy`` (N, 2) and ``drops.q`` (N, 4) prescribe drop positions and orientations
     (NaN: draw it); arrays of length 0 prescribe nothing."""
-    max_events, guard_policy, sticky_wall, max_redrops = prm.max_events, prm.guard_policy, prm.sticky_wall, \
-        prm.max_redrops
+    max_events, sticky_wall = prm.max_events, prm.sticky_wall
     walls = box.walls
     given_xy, given_q = drops.xy, drops.q
     fpos, nfix = fixed.pos, fixed.n
-    counters, saved, guard_ids = log.counters, log.saved, log.guard_ids
+    counters, saved = log.counters, log.saved
     P = np.empty((mcap, 3))
     A = np.empty(mcap)
     rel = np.empty((mcap, 3))
@@ -289,7 +255,7 @@ def run(k0, k1, seed, prm, tpl, box, drops, grid, fixed, bodies, log, cand, mcap
     ties = Ties(np.empty(ntie_cap, np.int64), np.empty(ntie_cap, np.int64), np.empty(ntie_cap), np.empty(ntie_cap),
                 np.empty(ntie_cap))
     for k in range(k0, k1):
-        _copy(saved, counters)
+        copy_into(saved, counters)
         # np.int64(0), not 0, for every counter a jitted callee takes: numba would also compile the
         # callee for the argument type Literal[int](0) (a second specialisation, seconds of compile)
         attempt = np.int64(0)
@@ -313,7 +279,7 @@ def run(k0, k1, seed, prm, tpl, box, drops, grid, fixed, bodies, log, cand, mcap
             if not ok:
                 return ST_NO_FIT, k
             if nfix[0] + m > fpos.shape[0]:
-                _copy(counters, saved)
+                copy_into(counters, saved)
                 return ST_SPHERES_FULL, k
             c[0], c[1], c[2] = cx, cy, cz
             body = Moving(P, A, c, m, scale * tpl.bound[t])
@@ -322,12 +288,7 @@ def run(k0, k1, seed, prm, tpl, box, drops, grid, fixed, bodies, log, cand, mcap
             guard = False
             while True:
                 ng = _group(ck, nk, pv)
-                sticky = False
-                if sticky_wall >= 0:
-                    for kk in range(nk):
-                        if ck.other[kk] == -1 - sticky_wall:
-                            sticky = True
-                if sticky:
+                if touches_wall(ck, nk, sticky_wall):
                     counters[C_STICKY] += 1
                     break
                 # select the steepest allowed motion, find the event that ends it, apply it
@@ -343,32 +304,21 @@ def run(k0, k1, seed, prm, tpl, box, drops, grid, fixed, bodies, log, cand, mcap
                                                     ties, prm, counters)
                 if status != ST_OK:
                     if status == ST_CAND_FULL:
-                        _copy(counters, saved)
+                        copy_into(counters, saved)
                     return status, k
                 _apply(mv, step, body, q)
-                if ev == EV_CONTACT:
-                    counters[C_CONTACT_EVENTS] += 1
-                elif ev == EV_RELEASE:
-                    counters[C_RELEASES] += 1
-                else:
-                    counters[C_BOTTOMS] += 1
+                count_event(counters, ev)
                 # the new contact set: the old contacts still touching, plus the contacts reached
                 nk = _contacts_after(ev, step, body, ck, nk, ties, ntie, fixed, walls, prm, counters)
                 if nk < 0:
                     return ST_TOO_MANY_CONTACTS, k
             if guard:
-                counters[C_GUARD] += 1
-                if guard_policy == GUARD_REDROP and attempt < max_redrops:
-                    counters[C_REDROPS] += 1
+                redrop, status = guard_fired(prm, log, k, attempt)
+                if redrop:
                     attempt += 1
                     continue
-                if guard_policy == GUARD_ERROR or guard_policy == GUARD_REDROP:
-                    return ST_GUARD, k
-                if counters[C_FROZEN_GUARD] >= guard_ids.shape[0]:
-                    _copy(counters, saved)
-                    return ST_GUARD_IDS_FULL, k
-                guard_ids[counters[C_FROZEN_GUARD]] = k
-                counters[C_FROZEN_GUARD] += 1
+                if status != ST_OK:
+                    return status, k
             break
         if events > counters[C_MAX_EVENTS]:
             counters[C_MAX_EVENTS] = events

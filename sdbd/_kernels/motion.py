@@ -69,13 +69,32 @@ def velocity(mv, x, y, z):
     return vx * w, vy * w, vz * w, -px * w * w, -py * w * w, -pz * w * w
 
 
+@step()
+def displace_trig(mv, step, cs, sn, x, y, z):
+    """:func:`displace` with ``cs, sn = cos(step), sin(step)`` given (used for rotations only):
+    the sphere kernel computes them once per event for its trial step."""
+    if mv[0] == 0.0:
+        return x + step * mv[1], y + step * mv[2], z + step * mv[3]
+    return rotate_point(x, y, z, mv[4], mv[5], mv[6], mv[1], mv[2], mv[3], cs, sn)
+
+
 @step(arrays=True)
 def displace(mv, step, x, y, z):
     """Position of ``x`` after the motion by ``step`` (radians, or length for translations)."""
-    if mv[0] == 0.0:
-        return x + step * mv[1], y + step * mv[2], z + step * mv[3]
-    sn, cs = sincos(step)
-    return rotate_point(x, y, z, mv[4], mv[5], mv[6], mv[1], mv[2], mv[3], cs, sn)
+    sn, cs = (0.0, 1.0) if mv[0] == 0.0 else sincos(step)
+    return displace_trig(mv, step, cs, sn, x, y, z)
+
+
+@step()
+def sphere_gap(x, y, z, qx, qy, qz, a, b):
+    """Gap between a sphere of radius ``a`` centred at ``x`` and one of radius ``b`` at ``q``."""
+    return math.sqrt((x - qx) ** 2 + (y - qy) ** 2 + (z - qz) ** 2) - a - b
+
+
+@step(arrays=True)
+def wall_gap(walls, w, x, y, z, a):
+    """Gap between a sphere of radius ``a`` centred at ``x`` and wall ``w`` (a row ``[m, h]``)."""
+    return walls[w, 0] * x + walls[w, 1] * y + walls[w, 2] * z - walls[w, 3] - a
 
 
 @step(arrays=True)
@@ -84,10 +103,39 @@ def contact_gap(k, body, ck, fixed, walls, x, y, z):
     j = ck.other[k]
     a = body.A[ck.sphere[k]]
     if j >= 0:
-        qx, qy, qz = fixed.pos[j, 0] + ck.sx[k], fixed.pos[j, 1] + ck.sy[k], fixed.pos[j, 2]
-        return math.sqrt((x - qx) ** 2 + (y - qy) ** 2 + (z - qz) ** 2) - a - fixed.rad[j]
-    w = -1 - j
-    return walls[w, 0] * x + walls[w, 1] * y + walls[w, 2] * z - walls[w, 3] - a
+        return sphere_gap(x, y, z, fixed.pos[j, 0] + ck.sx[k], fixed.pos[j, 1] + ck.sy[k], fixed.pos[j, 2], a,
+                          fixed.rad[j])
+    return wall_gap(walls, -1 - j, x, y, z, a)
+
+
+@step()
+def contact_normal(px, py, pz, fx, fy, fz, sx, sy):
+    """Unit normal from a fixed sphere (centre ``f`` shifted by ``(sx, sy)``) to ``p``, and the
+    distance: the part of the rates of a contact that does not depend on the motion."""
+    nx, ny, nz = px - fx - sx, py - fy - sy, pz - fz
+    d = math.sqrt(nx * nx + ny * ny + nz * nz)
+    return nx / d, ny / d, nz / d, d
+
+
+@step()
+def sphere_rates(mv, nx, ny, nz, d, bound, vx, vy, vz, ax, ay, az):
+    """First and (normalised) second derivative along ``mv`` of the gap of a sphere contact of
+    normal ``n`` at distance ``d`` (:func:`contact_normal`), the body sphere's centre moving with
+    velocity ``v`` and acceleration ``a`` (:func:`velocity`); ``bound`` is the body's bounding
+    radius, the length scale of a translation."""
+    scale = mv[7] if mv[0] != 0.0 else bound
+    g1 = nx * vx + ny * vy + nz * vz
+    g2 = (vx * vx + vy * vy + vz * vz - g1 * g1) / d + nx * ax + ny * ay + nz * az
+    return g1, g2 * scale
+
+
+@step()
+def wall_rates(mv, mx, my, mz, bound, vx, vy, vz, ax, ay, az):
+    """:func:`sphere_rates` for a wall contact of normal ``m``."""
+    scale = mv[7] if mv[0] != 0.0 else bound
+    g1 = mx * vx + my * vy + mz * vz
+    g2 = mx * ax + my * ay + mz * az
+    return g1, g2 * scale
 
 
 @step(arrays=True)
@@ -97,19 +145,12 @@ def contact_rates(mv, k, body, ck, fixed, walls):
     px, py, pz = body.P[i, 0], body.P[i, 1], body.P[i, 2]
     vx, vy, vz, ax, ay, az = velocity(mv, px, py, pz)
     j = ck.other[k]
-    scale = mv[7] if mv[0] != 0.0 else body.bound
     if j >= 0:
         fpos = fixed.pos
-        nx, ny, nz = px - fpos[j, 0] - ck.sx[k], py - fpos[j, 1] - ck.sy[k], pz - fpos[j, 2]
-        d = math.sqrt(nx * nx + ny * ny + nz * nz)
-        nx, ny, nz = nx / d, ny / d, nz / d
-        g1 = nx * vx + ny * vy + nz * vz
-        g2 = (vx * vx + vy * vy + vz * vz - g1 * g1) / d + nx * ax + ny * ay + nz * az
-        return g1, g2 * scale
+        nx, ny, nz, d = contact_normal(px, py, pz, fpos[j, 0], fpos[j, 1], fpos[j, 2], ck.sx[k], ck.sy[k])
+        return sphere_rates(mv, nx, ny, nz, d, body.bound, vx, vy, vz, ax, ay, az)
     w = -1 - j
-    g1 = walls[w, 0] * vx + walls[w, 1] * vy + walls[w, 2] * vz
-    g2 = walls[w, 0] * ax + walls[w, 1] * ay + walls[w, 2] * az
-    return g1, g2 * scale
+    return wall_rates(mv, walls[w, 0], walls[w, 1], walls[w, 2], body.bound, vx, vy, vz, ax, ay, az)
 
 
 @step(arrays=True)
@@ -179,6 +220,29 @@ def build_motion(kind, g1, g2, pv, fixed, walls, body, tol, st):
             drawn = 1.0
     rref = _rref(body, sx, sy, sz)
     return True, (1.0, ux, uy, uz, sx, sy, sz, rref, drawn)
+
+
+@step()
+def n_alternatives(kind, mv):
+    """How many equally steep choices a motion drawn from the stream has (1 if it was not
+    drawn): 8 horizontal axes for a roll over one pivot, 2 senses for a roll over two."""
+    if mv[8] == 0.0:
+        return 1
+    return 8 if kind == 1 else 2
+
+
+@step()
+def alternative(kind, mv, k_alt, n_alt):
+    """The ``k_alt``-th of the ``n_alt`` equally steep choices of the drawn motion ``mv``, tried
+    in this fixed order when a contact blocks the one drawn (``k_alt = 0``): the axis turned by
+    ``k_alt / n_alt`` of a turn about ``e_z`` (one pivot), the sense reversed (two)."""
+    if k_alt == 0:
+        return mv
+    if kind == 1:
+        ang = k_alt * (2.0 * math.pi / n_alt)
+        ca, sa = math.cos(ang), math.sin(ang)
+        return (1.0, mv[1] * ca - mv[2] * sa, mv[1] * sa + mv[2] * ca, 0.0, mv[4], mv[5], mv[6], mv[7], 1.0)
+    return (1.0, -mv[1], -mv[2], -mv[3], mv[4], mv[5], mv[6], mv[7], 1.0)
 
 
 @step(arrays=True)
@@ -278,21 +342,10 @@ def select(body, ck, nk, pv, ng, fixed, walls, prm, st, counters):
         # a tie drawn from the stream (equally steep axes or senses) that another contact blocks:
         # the other equally steep choices are tried in a fixed order, so the body leaves the
         # unstable equilibrium wherever it can (one evaluate call site: LLVM inlines it once)
-        n_alt = 1
-        if mv[8] != 0.0:
-            n_alt = 8 if kind == 1 else 2
-        mv0 = mv
+        n_alt = n_alternatives(kind, mv)
         allowed, steep, n2, n3 = False, 0.0, 0, 0
         for k_alt in range(n_alt):
-            alt = mv0
-            if k_alt > 0:
-                if kind == 1:
-                    ang = k_alt * (2.0 * math.pi / n_alt)
-                    ca, sa = math.cos(ang), math.sin(ang)
-                    alt = (1.0, mv0[1] * ca - mv0[2] * sa, mv0[1] * sa + mv0[2] * ca, 0.0, mv0[4], mv0[5], mv0[6],
-                           mv0[7], 1.0)
-                else:
-                    alt = (1.0, -mv0[1], -mv0[2], -mv0[3], mv0[4], mv0[5], mv0[6], mv0[7], 1.0)
+            alt = alternative(kind, mv, k_alt, n_alt)
             allowed, steep, n2, n3 = evaluate(alt, a, b, body, ck, nk, fixed, walls, prm)
             if allowed:
                 mv = alt

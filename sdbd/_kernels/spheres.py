@@ -34,17 +34,18 @@ import numpy as np
 from numba import uint64
 
 from ._jit import entry, step
-from .._codes import (C_BOTTOMS, C_CANDIDATES, C_CONTACT_EVENTS, C_EVENTS, C_FLOOR_ONLY, C_FROZEN_GUARD, C_GUARD, C_HANG_ONE,
-                    C_HANG_TWO, C_MAX_EVENTS, C_OVERLAP, C_RANDOM_AXIS, C_REDROPS, C_RELEASES, C_SECOND_ORDER, C_STICKY,
-                    C_TRIAL_STEP, C_WINDOWS, EV_BOTTOM, EV_CONTACT, EV_RELEASE, GUARD_ERROR, GUARD_REDROP,
-                    ST_CONTACTS_FULL, ST_FELL_OUT, ST_GRID_FULL, ST_GUARD, ST_GUARD_IDS_FULL, ST_NO_FIT, ST_OK,
-                    ST_SPHERES_FULL, ST_TOO_MANY_CONTACTS)
-from .geometry import (INF, TWO_PI, arc_window_box, bottom_angle, cross, height_crossing_angle, pivot_release_angle,
-                       plane_contact_angle, plane_contact_distance, rotate_point, sphere_contact_angle,
-                       plane_recontact_angle, sincos, sphere_contact_distance, sphere_recontact_angle,
-                       window_angles)
+from .._codes import (C_CANDIDATES, C_EVENTS, C_MAX_EVENTS, C_RANDOM_AXIS, C_SECOND_ORDER, C_STICKY, C_TRIAL_STEP,
+                      C_WINDOWS, EV_BOTTOM, EV_CONTACT, EV_RELEASE, ST_CONTACTS_FULL, ST_FELL_OUT, ST_GRID_FULL,
+                      ST_NO_FIT, ST_OK, ST_SPHERES_FULL, ST_TOO_MANY_CONTACTS)
+from .bookkeeping import copy_into, count_event, count_resting_state, guard_fired, reached_joins, touches_wall
 from .events import rotation_event
-from .grid import _axis_range, _cell, columns_max, depth_below, level_of, search_cell, wrap_index
+from .geometry import (INF, TWO_PI, arc_window_box, bottom_angle, cross, height_crossing_angle, pivot_release_angle,
+                       plane_contact_angle, plane_contact_distance, plane_recontact_angle, sincos, sphere_contact_angle,
+                       sphere_contact_distance, sphere_recontact_angle, window_angles)
+from .grid import (_axis_range, cell_shift, columns_max, depth_below, fits, insert_sphere, search_cell, wrap_index,
+                   wrap_shifted)
+from .motion import (alternative, contact_normal, displace, displace_trig, n_alternatives, sphere_gap, sphere_rates,
+                     velocity, wall_gap, wall_rates)
 from .rng import _GOLDEN, _M1, _M2, _mix
 
 _INV53 = 1.0 / 9007199254740992.0
@@ -68,63 +69,6 @@ def next_uniform(s):
 
 
 # ------------------------------------------------------------ motion algebra (scalars)
-@step()
-def _vel(mv, x, y, z):
-    """``motion.velocity`` (same arithmetic)."""
-    if mv[0] == 0.0:
-        return mv[1], mv[2], mv[3], 0.0, 0.0, 0.0
-    w = 1.0 / mv[7]
-    dx, dy, dz = x - mv[4], y - mv[5], z - mv[6]
-    vx, vy, vz = cross(mv[1], mv[2], mv[3], dx, dy, dz)
-    par = dx * mv[1] + dy * mv[2] + dz * mv[3]
-    px, py, pz = dx - par * mv[1], dy - par * mv[2], dz - par * mv[3]
-    return vx * w, vy * w, vz * w, -px * w * w, -py * w * w, -pz * w * w
-
-
-@step()
-def _disp(mv, step, cs, sn, x, y, z):
-    """``motion.displace`` (same arithmetic) with ``cs, sn = cos(step), sin(step)`` given: the
-    loop computes them once for its trial step. (Computed here, they were hoisted out of the
-    contact loop that rarely needs them, as loop-invariant, into every motion evaluation.)"""
-    if mv[0] == 0.0:
-        return x + step * mv[1], y + step * mv[2], z + step * mv[3]
-    return rotate_point(x, y, z, mv[4], mv[5], mv[6], mv[1], mv[2], mv[3], cs, sn)
-
-
-@step()
-def _contact_normal(px, py, pz, fx, fy, fz, sx, sy):
-    """Unit normal from a contact sphere (centre ``f`` shifted by ``(sx, sy)``) to ``p``, and the
-    distance: the part of ``motion.contact_rates`` that does not depend on the motion (same
-    arithmetic), computed once per contact and event instead of once per motion tried."""
-    nx, ny, nz = px - fx - sx, py - fy - sy, pz - fz
-    d = math.sqrt(nx * nx + ny * ny + nz * nz)
-    return nx / d, ny / d, nz / d, d
-
-
-@step()
-def _rates_sphere(mv, nx, ny, nz, d, bscale, vx, vy, vz, ax, ay, az):
-    """``motion.contact_rates`` for a fixed-sphere contact of normal ``n`` at distance ``d``
-    (:func:`_contact_normal`; same arithmetic); ``v``, ``a`` are ``_vel(mv, p)``, the same for
-    every contact of a one-sphere body."""
-    scale = mv[7] if mv[0] != 0.0 else bscale
-    g1 = nx * vx + ny * vy + nz * vz
-    g2 = (vx * vx + vy * vy + vz * vz - g1 * g1) / d + nx * ax + ny * ay + nz * az
-    return g1, g2 * scale
-
-
-@step()
-def _rates_wall(mv, m0, m1, m2, bscale, vx, vy, vz, ax, ay, az):
-    scale = mv[7] if mv[0] != 0.0 else bscale
-    g1 = m0 * vx + m1 * vy + m2 * vz
-    g2 = m0 * ax + m1 * ay + m2 * az
-    return g1, g2 * scale
-
-
-@step()
-def _gap_sphere(x, y, z, qx, qy, qz, a, b):
-    return math.sqrt((x - qx) ** 2 + (y - qy) ** 2 + (z - qz) ** 2) - a - b
-
-
 @step()
 def _build(kind, sx, sy, sz, tx, ty, tz, cx, cy, cz, px, py, pz, a, tol, s):
     """``motion.build_motion`` for kinds 0, 1, 2 and a one-sphere body. Returns
@@ -173,15 +117,8 @@ def _build(kind, sx, sy, sz, tx, ty, tz, cx, cy, cz, px, py, pz, a, tol, s):
 
 
 @step(arrays=True)
-def _copy(dst, src):
-    """``dst[:] = src`` without the temporary copy numba's slice assignment allocates."""
-    for q in range(src.shape[0]):
-        dst[q] = src[q]
-
-
-@step(arrays=True)
 def _contact_with(j, sx, sy, ck, nk):
-    """``events._contact_index`` for one-sphere bodies: the index of the contact with ``j``
+    """``events.contact_index`` for one-sphere bodies: the index of the contact with ``j``
     (shifted by ``sx``, ``sy``) in ``ck[:nk]``, -1 if it is not a current contact. Compiled for
     the grid's int32 sphere ids and for int64 wall ids: widening the grid's ids in the candidate
     loop would cost a sign extension per comparison (about 5 % of a sphere run)."""
@@ -417,24 +354,15 @@ def _evaluate(mv, kind, ga, gb, c, a, bscale, nk, ck, fixed, walls, prm, trig, b
     fpos, frad = fixed.pos, fixed.rad
     cx, cy, cz = c
     px, py, pz = cx + 0.0, cy + 0.0, cz + 0.0
-    n_alt = 1
-    if mv[8] != 0.0:
-        n_alt = 8 if kind == 1 else 2
+    n_alt = n_alternatives(kind, mv)
     mv0 = mv
     allowed = False
     steep = 0.0
     n2 = 0
     n3 = 0
     for k_alt in range(n_alt):
-        if k_alt > 0:
-            if kind == 1:
-                ang = k_alt * (2.0 * math.pi / n_alt)
-                ca, sa = math.cos(ang), math.sin(ang)
-                mv = (1.0, mv0[1] * ca - mv0[2] * sa, mv0[1] * sa + mv0[2] * ca, 0.0, mv0[4], mv0[5],
-                      mv0[6], mv0[7], 1.0)
-            else:
-                mv = (1.0, -mv0[1], -mv0[2], -mv0[3], mv0[4], mv0[5], mv0[6], mv0[7], 1.0)
-        vx, vy, vz, ax, ay, az = _vel(mv, cx, cy, cz)
+        mv = alternative(kind, mv0, k_alt, n_alt)
+        vx, vy, vz, ax, ay, az = velocity(mv, cx, cy, cz)
         vn = math.sqrt(vx * vx + vy * vy + vz * vz)
         n2 = 0
         n3 = 0
@@ -466,10 +394,10 @@ def _evaluate(mv, kind, ga, gb, c, a, bscale, nk, ck, fixed, walls, prm, trig, b
                 continue
             j = ck.other[kk]
             if j >= 0:
-                r1, r2 = _rates_sphere(mv, ck.nx[kk], ck.ny[kk], ck.nz[kk], ck.d[kk], bscale, vx, vy, vz, ax, ay, az)
+                r1, r2 = sphere_rates(mv, ck.nx[kk], ck.ny[kk], ck.nz[kk], ck.d[kk], bscale, vx, vy, vz, ax, ay, az)
             else:
                 w = -1 - j
-                r1, r2 = _rates_wall(mv, walls[w, 0], walls[w, 1], walls[w, 2], bscale, vx, vy, vz, ax, ay, az)
+                r1, r2 = wall_rates(mv, walls[w, 0], walls[w, 1], walls[w, 2], bscale, vx, vy, vz, ax, ay, az)
             if r1 > tol_rate:
                 continue
             if r1 < -tol_rate:
@@ -481,15 +409,15 @@ def _evaluate(mv, kind, ga, gb, c, a, bscale, nk, ck, fixed, walls, prm, trig, b
             if r2 < -tol_rate:
                 allowed = False
                 break
-            x, y, z = _disp(mv, step, cos_trial, sin_trial, px, py, pz)
+            x, y, z = displace_trig(mv, step, cos_trial, sin_trial, px, py, pz)
             if j >= 0:
                 qx, qy, qz = fpos[j, 0] + ck.sx[kk], fpos[j, 1] + ck.sy[kk], fpos[j, 2]
-                before = _gap_sphere(px, py, pz, qx, qy, qz, a, frad[j])
-                after = _gap_sphere(x, y, z, qx, qy, qz, a, frad[j])
+                before = sphere_gap(px, py, pz, qx, qy, qz, a, frad[j])
+                after = sphere_gap(x, y, z, qx, qy, qz, a, frad[j])
             else:
                 w = -1 - j
-                before = walls[w, 0] * px + walls[w, 1] * py + walls[w, 2] * pz - walls[w, 3] - a
-                after = walls[w, 0] * x + walls[w, 1] * y + walls[w, 2] * z - walls[w, 3] - a
+                before = wall_gap(walls, w, px, py, pz, a)
+                after = wall_gap(walls, w, x, y, z, a)
             if after > before:
                 n3 += 1
                 continue
@@ -513,7 +441,7 @@ def _select(s, c, a, bscale, nk, ng, ck, pv, fixed, walls, prm, trig, counters):
     for kk in range(nk):
         j = ck.other[kk]
         if j >= 0:
-            ck.nx[kk], ck.ny[kk], ck.nz[kk], ck.d[kk] = _contact_normal(px, py, pz, fpos[j, 0], fpos[j, 1],
+            ck.nx[kk], ck.ny[kk], ck.nz[kk], ck.d[kk] = contact_normal(px, py, pz, fpos[j, 0], fpos[j, 1],
                                                                         fpos[j, 2], ck.sx[kk], ck.sy[kk])
     best_kind, bg1, bg2 = np.int64(-1), -1, -1
     best_mv = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0)
@@ -799,10 +727,9 @@ def _new_contacts(c, a, nk, ntie, ev, step, prm, walls, fixed, counters, ck, tie
     for kk in range(nk):
         j = ck.other[kk]
         if j >= 0:
-            gap = _gap_sphere(px, py, pz, fpos[j, 0] + ck.sx[kk], fpos[j, 1] + ck.sy[kk], fpos[j, 2], a, frad[j])
+            gap = sphere_gap(px, py, pz, fpos[j, 0] + ck.sx[kk], fpos[j, 1] + ck.sy[kk], fpos[j, 2], a, frad[j])
         else:
-            w = -1 - j
-            gap = walls[w, 0] * px + walls[w, 1] * py + walls[w, 2] * pz - walls[w, 3] - a
+            gap = wall_gap(walls, -1 - j, px, py, pz, a)
         if gap <= lim_touch:
             ck.other[n_new], ck.sx[n_new], ck.sy[n_new] = j, ck.sx[kk], ck.sy[kk]
             n_new += 1
@@ -819,13 +746,10 @@ def _new_contacts(c, a, nk, ntie, ev, step, prm, walls, fixed, counters, ck, tie
             continue
         ck.other[nk], ck.sx[nk], ck.sy[nk] = j, tsx, tsy
         if j >= 0:
-            gap = _gap_sphere(px, py, pz, fpos[j, 0] + tsx, fpos[j, 1] + tsy, fpos[j, 2], a, frad[j])
+            gap = sphere_gap(px, py, pz, fpos[j, 0] + tsx, fpos[j, 1] + tsy, fpos[j, 2], a, frad[j])
         else:
-            w = -1 - j
-            gap = walls[w, 0] * px + walls[w, 1] * py + walls[w, 2] * pz - walls[w, 3] - a
-        if gap < -prm.overlap_bound * a:
-            counters[C_OVERLAP] += 1
-        if gap <= lim_touch or (ev == EV_CONTACT and ties[qq, 3] == step):
+            gap = wall_gap(walls, -1 - j, px, py, pz, a)
+        if reached_joins(gap, a, ev, ties[qq, 3], step, prm, counters):
             nk += 1
     return ST_OK, nk
 
@@ -838,12 +762,10 @@ def _freeze(k, t, scale, a, c, nk, ck, grid, fixed, bodies, log):
     counters, saved = log.counters, log.saved
     gi, gf, head, nxt, col_top = grid.gi, grid.gf, grid.head, grid.nxt, grid.col_top
     fpos, frad, nfix = fixed.pos, fixed.rad, fixed.n
-    perx, pery = gi[0, 3] != 0, gi[0, 4] != 0
-    lx, ly = gf[0, 6], gf[0, 7]
     cx, cy, cz = c
     px, py, pz = cx + 0.0, cy + 0.0, cz + 0.0
-    ng = 0
-    n_sphere_pivots = 0
+    ng = np.int64(0)  # not literals: count_resting_state would also be compiled for Literal[int](0)
+    n_sphere_pivots = np.int64(0)
     for kk in range(nk):
         found = False
         for q in range(kk):
@@ -854,53 +776,23 @@ def _freeze(k, t, scale, a, c, nk, ck, grid, fixed, bodies, log):
             ng += 1
             if ck.other[kk] >= 0:
                 n_sphere_pivots += 1
-    if n_sphere_pivots == 0:
-        counters[C_FLOOR_ONLY] += 1
-    elif ng == n_sphere_pivots and ng == 1:
-        counters[C_HANG_ONE] += 1
-    elif ng == n_sphere_pivots and ng == 2:
-        counters[C_HANG_TWO] += 1
+    count_resting_state(counters, ng, n_sphere_pivots)
     n0 = nfix[0]
-    lev = level_of(gf, a)
-    nx, ny, nz, hoff, coff, x0, y0, z0, hx, hy, hz, rmax = _level(gi, gf, lev)
-    izf = int(math.floor((pz - z0) / hz))
-    if izf < 0:
-        izf = 0
-    if izf >= nz:
+    lev = fits(gi, gf, pz, a)
+    if lev >= 0:
         nfix[1] = lev
-        _copy(counters, saved)
+        copy_into(counters, saved)
         return ST_GRID_FULL
     co = bodies.contact_off[k]
     if co + nk > bodies.contact_other.shape[0]:
-        _copy(counters, saved)
+        copy_into(counters, saved)
         return ST_CONTACTS_FULL
     # wrap into the periodic cell: the centre of mass first, the sphere with it
-    shx = 0.0
-    shy = 0.0
-    if perx:
-        shx = -math.floor(cx / lx) * lx
-    if pery:
-        shy = -math.floor(cy / ly) * ly
-    x = px + shx
-    y = py + shy
-    if perx:
-        x -= math.floor(x / lx) * lx
-    if pery:
-        y -= math.floor(y / ly) * ly
+    shx, shy = cell_shift(gi, gf, cx, cy)
+    x, y = wrap_shifted(gi, gf, px, py, shx, shy)
     fpos[n0, 0], fpos[n0, 1], fpos[n0, 2] = x, y, pz
     frad[n0] = a
-    # grid.insert
-    ix = _cell(x, x0, hx, nx, perx)
-    iy = _cell(y, y0, hy, ny, pery)
-    col = iy * nx + ix
-    cidx = hoff + izf * nx * ny + col
-    nxt[n0] = head[cidx]
-    head[cidx] = n0
-    top = pz + a
-    if top > col_top[coff + col]:
-        col_top[coff + col] = top
-    if a > gf[lev, 8]:
-        gf[lev, 8] = a
+    insert_sphere(gi, gf, head, nxt, col_top, fpos, frad, n0)
     nfix[0] = n0 + 1
     if bodies.tpl.shape[0] > 0:
         bodies.tpl[k] = t
@@ -931,7 +823,7 @@ def run_spheres(k0, k1, seed, prm, tpl, box, drops, grid, fixed, bodies, log, ck
     trig = (cos_trial, sin_trial)
     cell = search_cell(grid.gf)
     for k in range(k0, k1):
-        _copy(log.saved, counters)
+        copy_into(log.saved, counters)
         attempt = np.int64(0)  # not a literal 0: numba would compile stream_state for Literal[int](0) too
         while True:
             s = stream_state(seed, k, attempt)
@@ -942,7 +834,7 @@ def run_spheres(k0, k1, seed, prm, tpl, box, drops, grid, fixed, bodies, log, ck
             if not ok:
                 return ST_NO_FIT, k
             if fixed.n[0] + 1 > fixed.pos.shape[0]:
-                _copy(counters, log.saved)
+                copy_into(counters, log.saved)
                 return ST_SPHERES_FULL, k
             bscale = scale * tpl.bound[t]
             # not literals: numba would compile each helper a second time for Literal[int](0) / (-1)
@@ -951,14 +843,9 @@ def run_spheres(k0, k1, seed, prm, tpl, box, drops, grid, fixed, bodies, log, ck
             guard = False
             while True:
                 ng = _group(ck, nk, pv, fixed.pos)
-                if prm.sticky_wall >= 0:
-                    sticky = False
-                    for kk in range(nk):
-                        if ck.other[kk] == -1 - prm.sticky_wall:
-                            sticky = True
-                    if sticky:
-                        counters[C_STICKY] += 1
-                        break
+                if touches_wall(ck, nk, prm.sticky_wall):
+                    counters[C_STICKY] += 1
+                    break
                 kind, g1, g2, mv, s = _select(s, (cx, cy, cz), a, bscale, nk, ng, ck, pv, fixed, walls, prm, trig,
                                               counters)
                 if kind < 0:
@@ -982,34 +869,18 @@ def run_spheres(k0, k1, seed, prm, tpl, box, drops, grid, fixed, bodies, log, ck
                     if not math.isfinite(step):
                         return ST_FELL_OUT, k
                     ev = EV_CONTACT
-                # loop._apply (one cos/sin for both points: the same values _disp computes)
-                if mv[0] == 0.0:
-                    cx, cy, cz = cx + step * mv[1], cy + step * mv[2], cz + step * mv[3]
-                else:
-                    sn, cs = sincos(step)
-                    cx, cy, cz = rotate_point(cx, cy, cz, mv[4], mv[5], mv[6], mv[1], mv[2], mv[3], cs, sn)
-                if ev == EV_CONTACT:
-                    counters[C_CONTACT_EVENTS] += 1
-                elif ev == EV_RELEASE:
-                    counters[C_RELEASES] += 1
-                else:
-                    counters[C_BOTTOMS] += 1
+                cx, cy, cz = displace(mv, step, cx, cy, cz)
+                count_event(counters, ev)
                 status, nk = _new_contacts((cx, cy, cz), a, nk, ntie, ev, step, prm, walls, fixed, counters, ck, ties)
                 if status != ST_OK:
                     return status, k
             if guard:
-                counters[C_GUARD] += 1
-                if prm.guard_policy == GUARD_REDROP and attempt < prm.max_redrops:
-                    counters[C_REDROPS] += 1
+                redrop, status = guard_fired(prm, log, k, attempt)
+                if redrop:
                     attempt += 1
                     continue
-                if prm.guard_policy == GUARD_ERROR or prm.guard_policy == GUARD_REDROP:
-                    return ST_GUARD, k
-                if counters[C_FROZEN_GUARD] >= log.guard_ids.shape[0]:
-                    _copy(counters, log.saved)
-                    return ST_GUARD_IDS_FULL, k
-                log.guard_ids[counters[C_FROZEN_GUARD]] = k
-                counters[C_FROZEN_GUARD] += 1
+                if status != ST_OK:
+                    return status, k
             break
         if events > counters[C_MAX_EVENTS]:
             counters[C_MAX_EVENTS] = events
