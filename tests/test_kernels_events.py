@@ -347,12 +347,13 @@ def test_wall_release_uses_the_motion_sense():
 @given(bed=beds(), box=st.tuples(st.floats(-2, 8), st.floats(-2, 8), st.floats(-1, 5), st.floats(0, 3)))
 def test_grid_gather_is_complete(bed, box):
     """Every fixed sphere image whose centre lies in the query box is returned, with the shift
-    of that image; nothing is returned twice."""
+    of that image (the layers above the columns' tops skipped); nothing is returned twice."""
     x, y, z, w = box
-    out_i, out_sx, out_sy = np.zeros(4096, np.int64), np.zeros(4096), np.zeros(4096)
+    cand = S.Candidates(np.zeros(4096, np.int64), np.zeros(4096), np.zeros(4096))
+    out_i, out_sx, out_sy = cand
     n = 0
     for lev in range(len(bed.gi)):
-        n = GR.gather(bed.gi, bed.gf, lev, bed.head, bed.nxt, x, x + w, y, y + w, z, z + w, out_i, out_sx, out_sy, n)
+        n = GR.gather(bed.grid, lev, (x, x + w, y, y + w, z, z + w), cand, n)
         assert n >= 0
     got = {(int(out_i[k]), float(out_sx[k]), float(out_sy[k])) for k in range(n)}
     assert len(got) == n

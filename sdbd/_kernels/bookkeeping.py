@@ -32,15 +32,19 @@ def count_event(counters, ev):
 
 
 @step(arrays=True)
-def count_resting_state(counters, n_pivots, n_sphere_pivots):
-    """Count the resting states ``docs/model.md`` names, from the frozen body's number of pivots
-    and how many of them are fixed spheres: resting on walls alone, and resting on one or two
-    sphere pivots and no wall (hanging below one pivot, hanging on or lying along two)."""
+def count_resting_state(counters, pv, ng):
+    """Count the resting states ``docs/model.md`` names, from the frozen body's pivots
+    ``pv[:ng]``: resting on walls alone, and resting on one or two fixed spheres and no wall
+    (hanging below one pivot, hanging on or lying along two)."""
+    n_sphere_pivots = 0
+    for g in range(ng):
+        if pv.other[g] >= 0:
+            n_sphere_pivots += 1
     if n_sphere_pivots == 0:
         counters[C_FLOOR_ONLY] += 1
-    elif n_pivots == n_sphere_pivots and n_pivots == 1:
+    elif ng == n_sphere_pivots and ng == 1:
         counters[C_HANG_ONE] += 1
-    elif n_pivots == n_sphere_pivots and n_pivots == 2:
+    elif ng == n_sphere_pivots and ng == 2:
         counters[C_HANG_TWO] += 1
 
 

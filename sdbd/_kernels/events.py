@@ -97,7 +97,7 @@ def contact_index(i, j, sx, sy, ck, nk):
 
 
 @step(arrays=True)
-def _consider(t, i, j, sx, sy, best, tie_eps, ties, ntie):
+def consider(t, i, j, sx, sy, best, tie_eps, ties, ntie):
     """Keep the earliest event and every event within ``tie_eps`` of it (simultaneous
     contacts) in ``ties[:ntie]``. Returns ``(best, ntie)``."""
     tie_i, tie_j, tie_sx, tie_sy, tie_t = ties
@@ -139,7 +139,7 @@ def rotation_contacts(mv, lim, body, kept1, kept2, ck, nk, grid, fixed, walls, c
     """
     P, A, m = body.P, body.A, body.m
     ck_group = ck.group
-    gi, gf, head, nxt = grid.gi, grid.gf, grid.head, grid.nxt
+    gi, gf = grid.gi, grid.gf
     fpos, frad = fixed.pos, fixed.rad
     cand_idx, cand_sx, cand_sy = cand
     ux, uy, uz = mv[1], mv[2], mv[3]
@@ -160,7 +160,7 @@ def rotation_contacts(mv, lim, body, kept1, kept2, ck, nk, grid, fixed, walls, c
             else:
                 t = plane_contact_angle(P[i, 0], P[i, 1], P[i, 2], A[i], walls[w, 0], walls[w, 1], walls[w, 2],
                                         walls[w, 3], ox, oy, oz, ux, uy, uz, search)
-            best, ntie = _consider(t, i, j, 0.0, 0.0, best, tie_eps, ties, ntie)
+            best, ntie = consider(t, i, j, 0.0, 0.0, best, tie_eps, ties, ntie)
     if best < search:
         search = best
     # the largest distance of a body sphere from the axis sets the window angle
@@ -186,7 +186,7 @@ def rotation_contacts(mv, lim, body, kept1, kept2, ck, nk, grid, fixed, walls, c
                 mx, my, mz, xlo, xhi, ylo, yhi, zlo, zhi = arc_window_box((ox, oy, oz, ux, uy, uz),
                                                                           (par, q0, q1, q2, w0, w1, w2), rr,
                                                                           (cm, sm, ch, sh), half, A[i] + gf[lev, 8])
-                n = gather(gi, gf, lev, head, nxt, xlo, xhi, ylo, yhi, zlo, zhi, cand_idx, cand_sx, cand_sy, n)
+                n = gather(grid, lev, (xlo, xhi, ylo, yhi, zlo, zhi), cand, n)
                 if n < 0:
                     return ST_CAND_FULL, 0.0, 0
             counters[C_CANDIDATES] += n
@@ -210,7 +210,7 @@ def rotation_contacts(mv, lim, body, kept1, kept2, ck, nk, grid, fixed, walls, c
                 else:
                     t = sphere_contact_angle(P[i, 0], P[i, 1], P[i, 2], fpos[j, 0] + sx, fpos[j, 1] + sy, fpos[j, 2],
                                              A[i] + frad[j], ox, oy, oz, ux, uy, uz, search)
-                best, ntie = _consider(t, i, j, sx, sy, best, tie_eps, ties, ntie)
+                best, ntie = consider(t, i, j, sx, sy, best, tie_eps, ties, ntie)
         if best < search:
             search = best
         t0 = t1
@@ -225,7 +225,7 @@ def translation_contacts(mv, lim, body, ck, nk, grid, fixed, walls, cand, ties, 
     does. Current contacts are all opening or kept and a straight line never meets a sphere or
     plane it is leaving, so they are skipped."""
     P, A, m = body.P, body.A, body.m
-    gi, gf, head, nxt = grid.gi, grid.gf, grid.head, grid.nxt
+    gi, gf = grid.gi, grid.gf
     fpos, frad = fixed.pos, fixed.rad
     cand_idx, cand_sx, cand_sy = cand
     vx, vy, vz = mv[1], mv[2], mv[3]
@@ -238,7 +238,7 @@ def translation_contacts(mv, lim, body, ck, nk, grid, fixed, walls, cand, ties, 
                 continue
             t = plane_contact_distance(P[i, 0], P[i, 1], P[i, 2], A[i], walls[w, 0], walls[w, 1], walls[w, 2],
                                        walls[w, 3], vx, vy, vz)
-            best, ntie = _consider(t, i, j, 0.0, 0.0, best, tie_eps, ties, ntie)
+            best, ntie = consider(t, i, j, 0.0, 0.0, best, tie_eps, ties, ntie)
     search = min(lim, best)
     # no fixed sphere lies below the lowest cell: the window search ends there, and beyond it
     # only a wall can be met (a nearly parallel wall can be 1e60 away: never walk to it)
@@ -261,8 +261,8 @@ def translation_contacts(mv, lim, body, ck, nk, grid, fixed, walls, cand, ties, 
             n = np.int64(0)
             for lev in range(gi.shape[0]):
                 reach = A[i] + gf[lev, 8]
-                n = gather(gi, gf, lev, head, nxt, min(xa, xb) - reach, max(xa, xb) + reach, min(ya, yb) - reach,
-                           max(ya, yb) + reach, min(za, zb) - reach, max(za, zb) + reach, cand_idx, cand_sx, cand_sy, n)
+                n = gather(grid, lev, (min(xa, xb) - reach, max(xa, xb) + reach, min(ya, yb) - reach,
+                                       max(ya, yb) + reach, min(za, zb) - reach, max(za, zb) + reach), cand, n)
                 if n < 0:
                     return ST_CAND_FULL, 0.0, 0
             counters[C_CANDIDATES] += n
@@ -284,7 +284,7 @@ def translation_contacts(mv, lim, body, ck, nk, grid, fixed, walls, cand, ties, 
                     continue
                 t = sphere_contact_distance(P[i, 0], P[i, 1], P[i, 2], fpos[j, 0] + sx, fpos[j, 1] + sy, fpos[j, 2],
                                             A[i] + frad[j], vx, vy, vz)
-                best, ntie = _consider(t, i, j, sx, sy, best, tie_eps, ties, ntie)
+                best, ntie = consider(t, i, j, sx, sy, best, tie_eps, ties, ntie)
         if best < search:
             search = best
         t0 = t1

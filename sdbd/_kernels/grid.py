@@ -185,11 +185,16 @@ def wrap_index(ii, n, periodic, length):
     return ii, 0.0
 
 
-@step()
-def gather(gi, gf, lev, head, nxt, xlo, xhi, ylo, yhi, zlo, zhi, out_idx, out_sx, out_sy, start):
-    """Append to ``out_*`` (from position ``start``) every fixed sphere of level ``lev`` whose
-    centre lies in a cell overlapping the box, with the periodic shift of the image met.
-    Returns the new count, or ``-1`` if the buffers are full."""
+@step(arrays=True)
+def box_cells(grid, lev, box):
+    """The cells of level ``lev`` that the box ``(xlo, xhi, ylo, yhi, zlo, zhi)`` overlaps, as the
+    ranges ``(i0, i1, j0, j1, k0, k1)`` (horizontal indices unwrapped: see :func:`wrap_index`;
+    ``k1 < k0`` when there is nothing to visit). The top is lowered to the highest layer that
+    holds a sphere centre in those columns: a sphere's centre lies below its column's top (the
+    highest ``z + r``), so the layers above hold nothing and the spheres met, and their order,
+    are those of the whole box."""
+    gi, gf = grid.gi, grid.gf
+    xlo, xhi, ylo, yhi, zlo, zhi = box
     nx, ny, nz = gi[lev, 0], gi[lev, 1], gi[lev, 2]
     i0, i1 = _axis_range(xlo, xhi, gf[lev, 0], gf[lev, 3], nx, gi[lev, 3])
     j0, j1 = _axis_range(ylo, yhi, gf[lev, 1], gf[lev, 4], ny, gi[lev, 4])
@@ -199,8 +204,25 @@ def gather(gi, gf, lev, head, nxt, xlo, xhi, ylo, yhi, zlo, zhi, out_idx, out_sx
         k0 = 0
     if k1 > nz - 1:
         k1 = nz - 1
+    top = columns_max(grid.col_top, gi[lev, 6], i0, i1, j0, j1, nx, ny, gi[lev, 3] != 0, gi[lev, 4] != 0, gf[lev, 6],
+                      gf[lev, 7])
+    if top == -np.inf:
+        return i0, i1, j0, j1, k0, -1
+    kt = int(math.floor((top - gf[lev, 2]) / gf[lev, 5]))
+    return i0, i1, j0, j1, k0, (kt if kt < k1 else k1)
+
+
+@step(arrays=True)
+def gather(grid, lev, box, cand, start):
+    """Append to the candidate buffer ``cand`` (:class:`~sdbd._kernels.state.Candidates`, from
+    position ``start``) every fixed sphere of level ``lev`` whose centre lies in a cell of
+    :func:`box_cells`, with the periodic shift of the image met. Returns the new count, or ``-1``
+    if the buffer is full."""
+    gi, gf, head, nxt = grid.gi, grid.gf, grid.head, grid.nxt
+    nx, ny = gi[lev, 0], gi[lev, 1]
+    i0, i1, j0, j1, k0, k1 = box_cells(grid, lev, box)
     n = start
-    cap = out_idx.shape[0]
+    cap = cand.idx.shape[0]
     off = gi[lev, 5]
     for k in range(k0, k1 + 1):
         for jj in range(j0, j1 + 1):
@@ -211,9 +233,9 @@ def gather(gi, gf, lev, head, nxt, xlo, xhi, ylo, yhi, zlo, zhi, out_idx, out_sx
                 while s >= 0:
                     if n >= cap:
                         return -1
-                    out_idx[n] = s
-                    out_sx[n] = sx
-                    out_sy[n] = sy
+                    cand.idx[n] = s
+                    cand.sx[n] = sx
+                    cand.sy[n] = sy
                     n += 1
                     s = nxt[s]
     return n

@@ -46,6 +46,31 @@ def _draw_body(st, tpl):
 
 
 @step(arrays=True)
+def lowest_start(grid, walls, x, y, a, margin, dz):
+    """The lowest height of a body's centre at which its sphere of radius ``a``, centred at
+    ``(x, y)`` and ``dz`` above the body's centre, is ``margin`` above every column top within
+    reach and every upward-facing wall (``-inf`` when nothing is below)."""
+    gi, gf = grid.gi, grid.gf
+    top = -INF
+    for lev in range(gi.shape[0]):
+        reach = a + gf[lev, 8]
+        t_lev = column_top(gi, gf, lev, grid.col_top, x - reach, x + reach, y - reach, y + reach)
+        if t_lev > top:
+            top = t_lev
+    cz = -INF
+    need = top + a + margin - dz
+    if need > cz:
+        cz = need
+    for w in range(walls.shape[0]):
+        mz = walls[w, 2]
+        if mz > 1e-12:
+            need = (walls[w, 3] + a + margin - walls[w, 0] * x - walls[w, 1] * y) / mz - dz
+            if need > cz:
+                cz = need
+    return cz
+
+
+@step(arrays=True)
 def _place(st, t, scale, q, tpl, box, grid, margin, rel, P, A, gx, gy):
     """Draw a horizontal position where the body (template ``t`` at ``scale``, orientation ``q``)
     fits in the container ``box`` (or take ``(gx, gy)`` if not NaN) and put it ``margin`` above
@@ -53,7 +78,7 @@ def _place(st, t, scale, q, tpl, box, grid, margin, rel, P, A, gx, gy):
     Returns ``(ok, m, cx, cy, cz)``."""
     tpl_pts, tpl_rad, tpl_off = tpl.pts, tpl.rad, tpl.off
     region, walls = box.region, box.walls
-    gi, gf, col_top = grid.gi, grid.gf, grid.col_top
+    gf = grid.gf
     a0 = tpl_off[t]
     m = tpl_off[t + 1] - a0
     for i in range(m):
@@ -78,22 +103,9 @@ def _place(st, t, scale, q, tpl, box, grid, margin, rel, P, A, gx, gy):
     # above every column top and every upward-facing wall
     cz = -INF
     for i in range(m):
-        px, py = cx + rel[i, 0], cy + rel[i, 1]
-        top = -INF
-        for lev in range(gi.shape[0]):
-            reach = A[i] + gf[lev, 8]
-            t_lev = column_top(gi, gf, lev, col_top, px - reach, px + reach, py - reach, py + reach)
-            if t_lev > top:
-                top = t_lev
-        need = top + A[i] + margin - rel[i, 2]
+        need = lowest_start(grid, walls, cx + rel[i, 0], cy + rel[i, 1], A[i], margin, rel[i, 2])
         if need > cz:
             cz = need
-        for w in range(nw):
-            mz = walls[w, 2]
-            if mz > 1e-12:
-                need = (walls[w, 3] + A[i] + margin - walls[w, 0] * px - walls[w, 1] * py) / mz - rel[i, 2]
-                if need > cz:
-                    cz = need
     if not math.isfinite(cz):
         # nothing below at all: start at the bottom of the grid (the fall will report it)
         cz = gf[0, 2]
@@ -107,11 +119,11 @@ def _place(st, t, scale, q, tpl, box, grid, margin, rel, P, A, gx, gy):
 
 
 @step(arrays=True)
-def _group(ck, nk, pv):
+def group_contacts(ck, nk, pv):
     """Group the contacts ``ck[:nk]`` by pivot (the other party with its periodic shift) into
     ``pv``; ``ck.group`` gets each contact's pivot. Returns the number of pivots."""
     ck_other, ck_sx, ck_sy, ck_group = ck.other, ck.sx, ck.sy, ck.group
-    g_other, g_sx, g_sy = pv
+    g_other, g_sx, g_sy = pv.other, pv.sx, pv.sy
     ng = 0
     for k in range(nk):
         found = -1
@@ -190,12 +202,7 @@ def _freeze(k, t, scale, body, q, ck, nk, pv, grid, fixed, bodies, log):
     gi, gf, head, nxt, col_top = grid.gi, grid.gf, grid.head, grid.nxt, grid.col_top
     fpos, frad, nfix = fixed.pos, fixed.rad, fixed.n
     counters, saved = log.counters, log.saved
-    ng = _group(ck, nk, pv)
-    n_sphere_pivots = np.int64(0)  # not 0: count_resting_state would also be compiled for Literal[int](0)
-    for g in range(ng):
-        if pv.other[g] >= 0:
-            n_sphere_pivots += 1
-    count_resting_state(counters, ng, n_sphere_pivots)
+    count_resting_state(counters, pv, group_contacts(ck, nk, pv))
     # room for it?
     n0 = nfix[0]
     for i in range(m):
@@ -287,7 +294,7 @@ def run(k0, k1, seed, prm, tpl, box, drops, grid, fixed, bodies, log, cand, mcap
             events = 0
             guard = False
             while True:
-                ng = _group(ck, nk, pv)
+                ng = group_contacts(ck, nk, pv)
                 if touches_wall(ck, nk, sticky_wall):
                     counters[C_STICKY] += 1
                     break

@@ -38,17 +38,21 @@ from .._codes import (C_CANDIDATES, C_EVENTS, C_MAX_EVENTS, C_RANDOM_AXIS, C_SEC
                       C_WINDOWS, EV_BOTTOM, EV_CONTACT, EV_RELEASE, ST_CONTACTS_FULL, ST_FELL_OUT, ST_GRID_FULL,
                       ST_NO_FIT, ST_OK, ST_SPHERES_FULL, ST_TOO_MANY_CONTACTS)
 from .bookkeeping import copy_into, count_event, count_resting_state, guard_fired, reached_joins, touches_wall
-from .events import rotation_event
+from .events import consider, rotation_event
+from .loop import group_contacts, lowest_start
 from .geometry import (INF, TWO_PI, arc_window_box, bottom_angle, cross, height_crossing_angle, pivot_release_angle,
                        plane_contact_angle, plane_contact_distance, plane_recontact_angle, sincos, sphere_contact_angle,
                        sphere_contact_distance, sphere_recontact_angle, window_angles)
-from .grid import (_axis_range, cell_shift, columns_max, depth_below, fits, insert_sphere, search_cell, wrap_index,
+from .grid import (box_cells, cell_shift, depth_below, fits, insert_sphere, search_cell, wrap_index,
                    wrap_shifted)
-from .motion import (alternative, contact_normal, displace, displace_trig, n_alternatives, sphere_gap, sphere_rates,
+from .motion import (alternative, pivot_position, contact_normal, displace, displace_trig, n_alternatives, sphere_gap, sphere_rates,
                      velocity, wall_gap, wall_rates)
 from .rng import _GOLDEN, _M1, _M2, _mix
 
 _INV53 = 1.0 / 9007199254740992.0
+#: the body sphere of every contact and tie (a body is one sphere), an ``int64`` as the general
+#: kernel's sphere indices are, so that the steps both kernels call are compiled once
+ONLY_SPHERE = np.int64(0)
 
 
 # ------------------------------------------------------------------ scalar random stream
@@ -129,63 +133,6 @@ def _contact_with(j, sx, sy, ck, nk):
 
 
 @step(arrays=True)
-def _consider(t, j, sx, sy, best, tie_eps, ties, ntie):
-    """``events._consider`` for one-sphere bodies; ``ties`` rows are ``(j, sx, sy, t)``."""
-    if t > best + tie_eps:
-        return best, ntie
-    if t < best:
-        best = t
-        n = 0
-        for q in range(ntie):
-            if ties[q, 3] <= best + tie_eps:
-                ties[n, 0], ties[n, 1], ties[n, 2], ties[n, 3] = ties[q, 0], ties[q, 1], ties[q, 2], ties[q, 3]
-                n += 1
-        ntie = n
-    for q in range(ntie):
-        if ties[q, 0] == j and ties[q, 1] == sx and ties[q, 2] == sy:
-            if t < ties[q, 3]:
-                ties[q, 3] = t
-            return best, ntie
-    if ntie < ties.shape[0]:
-        ties[ntie, 0], ties[ntie, 1], ties[ntie, 2], ties[ntie, 3] = j, sx, sy, t
-        ntie += 1
-    return best, ntie
-
-
-
-@step(arrays=True)
-def _top_layer(col_top, off, i0, i1, j0, j1, nx, ny, perx, pery, lx, ly, z0, hz, kz1):
-    """``kz1`` lowered to the highest grid layer that holds a sphere centre in the columns
-    ``[i0, i1] × [j0, j1]`` (columns from ``off``): every sphere centre of a column lies below its ``col_top`` (the
-    highest ``z + r``), so the layers above hold nothing and the scan skips them (the spheres met,
-    and their order, are unchanged)."""
-    top = columns_max(col_top, off, i0, i1, j0, j1, nx, ny, perx, pery, lx, ly)
-    if top == -np.inf:
-        return -1
-    kt = int(math.floor((top - z0) / hz))
-    return kt if kt < kz1 else kz1
-
-
-@step(arrays=True)
-def _window_cells(col_top, box, level, perx, pery, lx, ly):
-    """The cell ranges ``(i0, i1, j0, j1, kz0, kz1)`` of one grid level (``level``, the tuple of
-    :func:`_level`) that the search box ``(xlo, xhi, ylo, yhi, zlo, zhi)`` overlaps (as
-    ``grid.gather``), the top layer lowered by :func:`_top_layer`."""
-    xlo, xhi, ylo, yhi, zlo, zhi = box
-    nx, ny, nz, hoff, coff, x0, y0, z0, hx, hy, hz, rmax = level
-    i0, i1 = _axis_range(xlo, xhi, x0, hx, nx, perx)
-    j0, j1 = _axis_range(ylo, yhi, y0, hy, ny, pery)
-    kz0 = int(math.floor((zlo - z0) / hz))
-    kz1 = int(math.floor((zhi - z0) / hz))
-    if kz0 < 0:
-        kz0 = 0
-    if kz1 > nz - 1:
-        kz1 = nz - 1
-    kz1 = _top_layer(col_top, coff, i0, i1, j0, j1, nx, ny, perx, pery, lx, ly, z0, hz, kz1)
-    return i0, i1, j0, j1, kz0, kz1
-
-
-@step(arrays=True)
 def _level(gi, gf, lev):
     """One grid level's geometry: ``(nx, ny, nz, head_offset, column_offset, x0, y0, z0, hx, hy,
     hz, rmax)`` (see :mod:`sdbd._kernels.grid`)."""
@@ -263,10 +210,7 @@ def _place(s, k, attempt, a, margin, box, drops, grid):
     """``loop._place`` with one sphere at the body origin: the drop position of body ``k``,
     ``margin`` above everything below it. Returns ``(ok, s, cx, cy, cz)``; not ``ok`` when no
     position clears the container."""
-    region, walls = box.region, box.walls
-    gi, gf, col_top = grid.gi, grid.gf, grid.col_top
-    perx, pery = gi[0, 3] != 0, gi[0, 4] != 0
-    lx, ly = gf[0, 6], gf[0, 7]
+    region = box.region
     gxy = drops.xy.shape[0] > k and attempt == 0
     ok = False
     cx = cy = cz = 0.0
@@ -287,27 +231,9 @@ def _place(s, k, attempt, a, margin, box, drops, grid):
             if math.hypot(px - region[5], py - region[6]) + a > region[7]:
                 ok = False
         if ok:
-            top = -np.inf
-            for lev in range(gi.shape[0]):
-                nx, ny, nz, hoff, coff, x0, y0, z0, hx, hy, hz, rmax = _level(gi, gf, lev)
-                reach = a + rmax
-                i0, i1 = _axis_range(px - reach, px + reach, x0, hx, nx, perx)
-                j0, j1 = _axis_range(py - reach, py + reach, y0, hy, ny, pery)
-                t_lev = columns_max(col_top, coff, i0, i1, j0, j1, nx, ny, perx, pery, lx, ly)
-                if t_lev > top:
-                    top = t_lev
-            cz = -INF
-            need = top + a + margin - 0.0
-            if need > cz:
-                cz = need
-            for w in range(walls.shape[0]):
-                mz = walls[w, 2]
-                if mz > 1e-12:
-                    need = (walls[w, 3] + a + margin - walls[w, 0] * px - walls[w, 1] * py) / mz - 0.0
-                    if need > cz:
-                        cz = need
+            cz = lowest_start(grid, box.walls, px, py, a, margin, 0.0)
             if not math.isfinite(cz):
-                cz = gf[0, 2]
+                cz = grid.gf[0, 2]
             break
         if not nan_g:
             break
@@ -319,25 +245,12 @@ def _place(s, k, attempt, a, margin, box, drops, grid):
 
 
 @step(arrays=True)
-def _group(ck, nk, pv, fpos):
-    """``loop._group``: the pivots (distinct contact parties) of the ``nk`` contacts, with their
-    positions, and each contact's pivot. Returns their number."""
-    ng = 0
-    for kk in range(nk):
-        found = -1
-        for g in range(ng):
-            if pv.other[g] == ck.other[kk] and pv.sx[g] == ck.sx[kk] and pv.sy[g] == ck.sy[kk]:
-                found = g
-                break
-        if found < 0:
-            j = ck.other[kk]
-            pv.other[ng], pv.sx[ng], pv.sy[ng] = j, ck.sx[kk], ck.sy[kk]
-            if j >= 0:
-                pv.x[ng], pv.y[ng], pv.z[ng] = fpos[j, 0] + ck.sx[kk], fpos[j, 1] + ck.sy[kk], fpos[j, 2]
-            found = ng
-            ng += 1
-        ck.group[kk] = found
-    return ng
+def _pivot_positions(pv, ng, fixed):
+    """The centres of the sphere pivots ``pv[:ng]`` (``motion.pivot_position``), stored with
+    them: every motion tried at an event uses them."""
+    for g in range(ng):
+        if pv.other[g] >= 0:
+            pv.x[g], pv.y[g], pv.z[g] = pivot_position(g, pv, fixed)
 
 
 @step(arrays=True)
@@ -544,7 +457,7 @@ def _rotation_contacts(mv, g1, g2, c, a, lim, tie_eps, cell, nk, ck, walls, grid
     the ties in ``ties``."""
     cx, cy, cz = c
     px, py, pz = cx + 0.0, cy + 0.0, cz + 0.0
-    gi, gf, head, nxt, col_top = grid.gi, grid.gf, grid.head, grid.nxt, grid.col_top
+    gi, gf, head, nxt = grid.gi, grid.gf, grid.head, grid.nxt
     fpos, frad = fixed.pos, fixed.rad
     perx, pery = gi[0, 3] != 0, gi[0, 4] != 0
     lx, ly = gf[0, 6], gf[0, 7]
@@ -552,7 +465,7 @@ def _rotation_contacts(mv, g1, g2, c, a, lim, tie_eps, cell, nk, ck, walls, grid
     ox, oy, oz = mv[4], mv[5], mv[6]
     teps = tie_eps / mv[7]
     best = INF
-    ntie = np.int64(0)  # not a literal: _consider would be compiled for Literal[int](0) too
+    ntie = np.int64(0)  # not a literal: consider would be compiled for Literal[int](0) too
     search = lim + teps
     for w in range(walls.shape[0]):
         j = -1 - w
@@ -566,7 +479,7 @@ def _rotation_contacts(mv, g1, g2, c, a, lim, tie_eps, cell, nk, ck, walls, grid
             tt = plane_contact_angle(px, py, pz, a, walls[w, 0], walls[w, 1], walls[w, 2], walls[w, 3], ox, oy, oz,
                                      ux, uy, uz, search)
         if tt <= best + teps:
-            best, ntie = _consider(tt, j, 0.0, 0.0, best, teps, ties, ntie)
+            best, ntie = consider(tt, ONLY_SPHERE, j, 0.0, 0.0, best, teps, ties, ntie)
     if best < search:
         search = best
     # geometry.decompose of p about the axis
@@ -593,8 +506,7 @@ def _rotation_contacts(mv, g1, g2, c, a, lim, tie_eps, cell, nk, ck, walls, grid
             mx, my, mz, xlo, xhi, ylo, yhi, zlo, zhi = arc_window_box(
                 (ox, oy, oz, ux, uy, uz), (par, q0, q1, q2, w0, w1, w2), rr, window, half, a + rmax)
             # grid.gather over the box, candidates processed in the same order
-            i0, i1, j0, j1, kz0, kz1 = _window_cells(col_top, (xlo, xhi, ylo, yhi, zlo, zhi), level, perx, pery,
-                                                     lx, ly)
+            i0, i1, j0, j1, kz0, kz1 = box_cells(grid, lev, (xlo, xhi, ylo, yhi, zlo, zhi))
             for kz in range(kz0, kz1 + 1):
                 for jj in range(j0, j1 + 1):
                     jw, shy = wrap_index(jj, ny, pery, ly)
@@ -628,7 +540,8 @@ def _rotation_contacts(mv, g1, g2, c, a, lim, tie_eps, cell, nk, ck, walls, grid
                                             tt = sphere_contact_angle(px, py, pz, fx, fy, fz, a + bj, ox, oy, oz, ux,
                                                                       uy, uz, search)
                                         if tt <= best + teps:
-                                            best, ntie = _consider(tt, np.int64(j), shx, shy, best, teps, ties, ntie)
+                                            best, ntie = consider(tt, ONLY_SPHERE, np.int64(j), shx, shy, best, teps,
+                                                                  ties, ntie)
                             j = nxt[j]
         counters[C_CANDIDATES] += ncand
         if best < search:
@@ -644,13 +557,13 @@ def _fall_contacts(mv, c, a, tie_eps, cell, nk, ck, walls, grid, fixed, counters
     n_ties)``; status ``ST_FELL_OUT`` when nothing lies below."""
     cx, cy, cz = c
     px, py, pz = cx + 0.0, cy + 0.0, cz + 0.0
-    gi, gf, head, nxt, col_top = grid.gi, grid.gf, grid.head, grid.nxt, grid.col_top
+    gi, gf, head, nxt = grid.gi, grid.gf, grid.head, grid.nxt
     fpos, frad = fixed.pos, fixed.rad
     perx, pery = gi[0, 3] != 0, gi[0, 4] != 0
     lx, ly = gf[0, 6], gf[0, 7]
     vx, vy, vz = mv[1], mv[2], mv[3]
     best = INF
-    ntie = np.int64(0)  # not a literal: _consider would be compiled for Literal[int](0) too
+    ntie = np.int64(0)  # not a literal: consider would be compiled for Literal[int](0) too
     for w in range(walls.shape[0]):
         j = -1 - w
         kf = _contact_with(j, 0.0, 0.0, ck, nk)
@@ -658,7 +571,7 @@ def _fall_contacts(mv, c, a, tie_eps, cell, nk, ck, walls, grid, fixed, counters
             continue
         tt = plane_contact_distance(px, py, pz, a, walls[w, 0], walls[w, 1], walls[w, 2], walls[w, 3], vx, vy, vz)
         if tt <= best + tie_eps:
-            best, ntie = _consider(tt, j, 0.0, 0.0, best, tie_eps, ties, ntie)
+            best, ntie = consider(tt, ONLY_SPHERE, j, 0.0, 0.0, best, tie_eps, ties, ntie)
     search = min(INF, best)
     if not math.isfinite(search) and vz < 0.0:
         zmin = INF
@@ -679,9 +592,9 @@ def _fall_contacts(mv, c, a, tie_eps, cell, nk, ck, walls, grid, fixed, counters
             level = _level(gi, gf, lev)
             nx, ny, nz, hoff, coff, x0, y0, z0, hx, hy, hz, rmax = level
             reach = a + rmax
-            i0, i1, j0, j1, kz0, kz1 = _window_cells(
-                col_top, (min(xa, xb) - reach, max(xa, xb) + reach, min(ya, yb) - reach, max(ya, yb) + reach,
-                          min(za, zb) - reach, max(za, zb) + reach), level, perx, pery, lx, ly)
+            box = (min(xa, xb) - reach, max(xa, xb) + reach, min(ya, yb) - reach, max(ya, yb) + reach,
+                   min(za, zb) - reach, max(za, zb) + reach)
+            i0, i1, j0, j1, kz0, kz1 = box_cells(grid, lev, box)
             for kz in range(kz0, kz1 + 1):
                 for jj in range(j0, j1 + 1):
                     jw, shy = wrap_index(jj, ny, pery, ly)
@@ -705,7 +618,8 @@ def _fall_contacts(mv, c, a, tie_eps, cell, nk, ck, walls, grid, fixed, counters
                                 if kf < 0:
                                     tt = sphere_contact_distance(px, py, pz, fx, fy, fz, a + bj, vx, vy, vz)
                                     if tt <= best + tie_eps:
-                                        best, ntie = _consider(tt, np.int64(j), shx, shy, best, tie_eps, ties, ntie)
+                                        best, ntie = consider(tt, ONLY_SPHERE, np.int64(j), shx, shy, best, tie_eps,
+                                                              ties, ntie)
                             j = nxt[j]
         counters[C_CANDIDATES] += ncand
         if best < search:
@@ -738,8 +652,8 @@ def _new_contacts(c, a, nk, ntie, ev, step, prm, walls, fixed, counters, ck, tie
     for qq in range(ntie):
         if nk >= ck.other.shape[0]:
             return ST_TOO_MANY_CONTACTS, nk
-        j = int(ties[qq, 0])
-        tsx, tsy = ties[qq, 1], ties[qq, 2]
+        j = ties.j[qq]
+        tsx, tsy = ties.sx[qq], ties.sy[qq]
         # a contact that opened and closes again within the motion is still in the list (its
         # gap is within the touch tolerance): record it once
         if _contact_with(j, tsx, tsy, ck, n_old) >= 0:
@@ -749,13 +663,13 @@ def _new_contacts(c, a, nk, ntie, ev, step, prm, walls, fixed, counters, ck, tie
             gap = sphere_gap(px, py, pz, fpos[j, 0] + tsx, fpos[j, 1] + tsy, fpos[j, 2], a, frad[j])
         else:
             gap = wall_gap(walls, -1 - j, px, py, pz, a)
-        if reached_joins(gap, a, ev, ties[qq, 3], step, prm, counters):
+        if reached_joins(gap, a, ev, ties.t[qq], step, prm, counters):
             nk += 1
     return ST_OK, nk
 
 
 @step(arrays=True)
-def _freeze(k, t, scale, a, c, nk, ck, grid, fixed, bodies, log):
+def _freeze(k, t, scale, a, c, nk, ck, pv, grid, fixed, bodies, log):
     """Freeze body ``k`` (template ``t``, radius ``a``) at ``c`` with its ``nk`` contacts:
     classify the resting state, store the sphere (wrapped into the periodic cell) in the grid and
     the body's contacts. Returns a status; on a full buffer the counters are restored."""
@@ -764,19 +678,7 @@ def _freeze(k, t, scale, a, c, nk, ck, grid, fixed, bodies, log):
     fpos, frad, nfix = fixed.pos, fixed.rad, fixed.n
     cx, cy, cz = c
     px, py, pz = cx + 0.0, cy + 0.0, cz + 0.0
-    ng = np.int64(0)  # not literals: count_resting_state would also be compiled for Literal[int](0)
-    n_sphere_pivots = np.int64(0)
-    for kk in range(nk):
-        found = False
-        for q in range(kk):
-            if ck.other[q] == ck.other[kk] and ck.sx[q] == ck.sx[kk] and ck.sy[q] == ck.sy[kk]:
-                found = True
-                break
-        if not found:
-            ng += 1
-            if ck.other[kk] >= 0:
-                n_sphere_pivots += 1
-    count_resting_state(counters, ng, n_sphere_pivots)
+    count_resting_state(counters, pv, group_contacts(ck, nk, pv))
     n0 = nfix[0]
     lev = fits(gi, gf, pz, a)
     if lev >= 0:
@@ -815,7 +717,7 @@ def run_spheres(k0, k1, seed, prm, tpl, box, drops, grid, fixed, bodies, log, ck
     contacts) until no motion is allowed, freeze. The arguments are the records of
     :mod:`sdbd._kernels.state` (``bodies`` a :class:`SphereBodies`) and the work buffers: the
     contact list ``ck`` (:class:`SphereContacts`), its pivots ``pv`` (:class:`SpherePivots`) and
-    the tie list ``ties`` (rows ``(party, sx, sy, t)``). Returns ``(status, k)`` like
+    the tie list ``ties`` (:class:`Ties`). Returns ``(status, k)`` like
     ``loop.run``."""
     counters = log.counters
     walls = box.walls
@@ -842,7 +744,8 @@ def run_spheres(k0, k1, seed, prm, tpl, box, drops, grid, fixed, bodies, log, ck
             events = 0
             guard = False
             while True:
-                ng = _group(ck, nk, pv, fixed.pos)
+                ng = group_contacts(ck, nk, pv)
+                _pivot_positions(pv, ng, fixed)
                 if touches_wall(ck, nk, prm.sticky_wall):
                     counters[C_STICKY] += 1
                     break
@@ -884,7 +787,7 @@ def run_spheres(k0, k1, seed, prm, tpl, box, drops, grid, fixed, bodies, log, ck
             break
         if events > counters[C_MAX_EVENTS]:
             counters[C_MAX_EVENTS] = events
-        status = _freeze(k, t, scale, a, (cx, cy, cz), nk, ck, grid, fixed, bodies, log)
+        status = _freeze(k, t, scale, a, (cx, cy, cz), nk, ck, pv, grid, fixed, bodies, log)
         if status != ST_OK:
             return status, k
     return ST_OK, k1
