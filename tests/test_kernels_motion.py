@@ -412,6 +412,32 @@ def test_select_matches_naive_rule(body, seed):
         assert (kind, {g1, g2} - {-1}) == (mo.kind, {mo.g1, mo.g2} - {-1}), (kind, g1, g2, mo)
 
 
+@settings(max_examples=EX)
+@given(parties=st.lists(st.booleans(), max_size=6))
+def test_candidates_are_fall_then_each_pivot_then_each_pair(parties):
+    """``candidate`` enumerates the model's candidate motions in its order: free fall, the
+    motion about each pivot (kind 1 about a sphere, 4 along a wall), then each pair of pivots in
+    lexicographic order (kind 2 for two spheres, 3 for a sphere and a wall, sphere first, 5 for
+    two walls)."""
+    ng = len(parties)
+    g_other = np.array([g if parties[g] else -1 - g for g in range(ng)], np.int64)  # sphere 0 included
+    expect = [(0, -1, -1)] + [(1 if parties[g] else 4, g, -1) for g in range(ng)]
+    for a in range(ng):
+        for b in range(a + 1, ng):
+            if parties[a] and parties[b]:
+                expect.append((2, a, b))
+            elif parties[a] or parties[b]:
+                expect.append((3, a, b) if parties[a] else (3, b, a))
+            else:
+                expect.append((5, a, b))
+    got = []
+    p1, p2 = np.int64(0), np.int64(1)
+    for idx in range(MO.n_candidates(ng)):
+        kind, ga, gb, p1, p2 = MO.candidate(idx, ng, g_other, p1, p2)
+        got.append((kind, ga, gb))
+    assert got == expect
+
+
 def test_free_fall_is_chosen_without_contacts():
     b = Body([0, 0, 3.0], [[0, 0, 3.0]], [0.5], [])
     kind, g1, g2, mv, _ = b.select()

@@ -7,8 +7,8 @@ The general loop (:mod:`sdbd._kernels.loop`) and the single-sphere loop
 from __future__ import annotations
 
 from ._jit import step
-from .._codes import (C_BOTTOMS, C_CONTACT_EVENTS, C_FLOOR_ONLY, C_OVERLAP, C_FROZEN_GUARD, C_GUARD, C_HANG_ONE, C_HANG_TWO,
-                      C_REDROPS, C_RELEASES, EV_CONTACT, EV_RELEASE, GUARD_ERROR, GUARD_REDROP, ST_GUARD,
+from .._codes import (C_BOTTOMS, C_CONTACT_EVENTS, C_FLOOR_ONLY, C_FROZEN_GUARD, C_GUARD, C_HANG_ONE, C_HANG_TWO,
+                      C_OVERLAP, C_REDROPS, C_RELEASES, EV_CONTACT, EV_RELEASE, GUARD_ERROR, GUARD_REDROP, ST_GUARD,
                       ST_GUARD_IDS_FULL, ST_OK)
 
 

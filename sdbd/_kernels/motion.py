@@ -35,6 +35,16 @@ from .._codes import C_RANDOM_AXIS, C_SECOND_ORDER, C_TRIAL_STEP, N_COUNTERS  # 
 from .geometry import cross, rotate_point, sincos
 
 
+#: the motion parameters of free fall, and of a motion that does not exist
+FALL = (0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 1.0, 0.0)
+NO_MOTION = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0)
+
+#: how a roll's axis is found (:func:`one_pivot_axis`, :func:`roll_axis`): found; no roll lowers
+#: the centre of mass (hanging below the pivots, or a vertical axis); equally steep choices, of
+#: which the caller draws one from the body's stream
+AXIS_FOUND, AXIS_NONE, AXIS_DRAW = 0, 1, 2
+
+
 @step(arrays=True)
 def pivot_position(g, pv, fixed):
     """Centre of the sphere pivot ``g`` (a fixed sphere, shifted by its periodic image)."""
@@ -42,17 +52,65 @@ def pivot_position(g, pv, fixed):
     return fixed.pos[j, 0] + pv.sx[g], fixed.pos[j, 1] + pv.sy[g], fixed.pos[j, 2]
 
 
+@step()
+def distance(x, y, z, ox, oy, oz):
+    return math.sqrt((x - ox) ** 2 + (y - oy) ** 2 + (z - oz) ** 2)
+
+
+@step()
+def far_side(r, x, y, z, a, ox, oy, oz):
+    """``max(r, |x - O| + a)``: ``r`` or the distance from ``O`` of the far side of the sphere of
+    radius ``a`` centred at ``x``, whichever is larger."""
+    d = distance(x, y, z, ox, oy, oz) + a
+    return d if d > r else r
+
+
 @step(arrays=True)
 def _rref(body, ox, oy, oz):
     """The speed normalisation of a rotation about an axis through ``O``: the largest distance
     from ``O`` of the centre of mass and of the body's spheres (their far sides)."""
     P, A, c = body.P, body.A, body.c
-    r = math.sqrt((c[0] - ox) ** 2 + (c[1] - oy) ** 2 + (c[2] - oz) ** 2)
+    r = distance(c[0], c[1], c[2], ox, oy, oz)
     for i in range(body.m):
-        d = math.sqrt((P[i, 0] - ox) ** 2 + (P[i, 1] - oy) ** 2 + (P[i, 2] - oz) ** 2) + A[i]
-        if d > r:
-            r = d
+        r = far_side(r, P[i, 0], P[i, 1], P[i, 2], A[i], ox, oy, oz)
     return r
+
+
+@step()
+def one_pivot_axis(dx, dy, dz, tol):
+    """The horizontal axis ``e_z × d`` (normalised) of the roll about one sphere pivot, ``d`` the
+    centre of mass minus the pivot. Returns ``(how, ux, uy)``, ``how`` one of ``AXIS_*``: none
+    when the centre hangs straight below the pivot; a draw when it is exactly above it (every
+    horizontal axis is equally steep, to second order)."""
+    ux, uy = -dy, dx
+    n = math.sqrt(ux * ux + uy * uy)
+    dn = math.sqrt(dx * dx + dy * dy + dz * dz)
+    if n <= tol * dn:
+        return (AXIS_NONE if dz <= 0.0 else AXIS_DRAW), 0.0, 0.0
+    return AXIS_FOUND, ux / n, uy / n
+
+
+@step()
+def roll_axis(ux, uy, uz, dx, dy, dz, tol):
+    """The axis ``u`` (normalised, through the pivot sphere) of a roll about two pivots, in the
+    sense that lowers the centre of mass (``d`` the centre of mass minus the pivot sphere).
+    Returns ``(how, ux, uy, uz)``, ``how`` one of ``AXIS_*``: none for a vertical axis or when the
+    centre is below the axis (hanging on two); a draw of the sense when the centre is in the
+    vertical plane of the axis (both senses equally steep to first order)."""
+    n = math.sqrt(ux * ux + uy * uy + uz * uz)
+    ux, uy, uz = ux / n, uy / n, uz / n
+    if abs(uz) > 1.0 - 1e-14:
+        return AXIS_NONE, ux, uy, uz  # vertical axis: c cannot descend
+    vx, vy, vz = cross(ux, uy, uz, dx, dy, dz)
+    vn = math.sqrt(vx * vx + vy * vy + vz * vz)
+    if vz > tol * vn:
+        return AXIS_FOUND, -ux, -uy, -uz
+    if vz >= -tol * vn:
+        par = dx * ux + dy * uy + dz * uz
+        if dz - par * uz <= 0.0:
+            return AXIS_NONE, ux, uy, uz  # below the axis: hanging on two
+        return AXIS_DRAW, ux, uy, uz
+    return AXIS_FOUND, ux, uy, uz
 
 
 @step(arrays=True)
@@ -159,12 +217,11 @@ def build_motion(kind, g1, g2, pv, fixed, walls, body, tol, st):
     a 9-tuple (see the module docstring; a tuple, so that trying candidates allocates nothing).
     ``ok`` is False when the motion does not exist (parallel walls, a horizontal wall alone, a
     vertical rotation axis, hanging below the pivots) — such a motion cannot lower ``c``."""
-    none = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0)
     g_other = pv.other
     c = body.c
     cx, cy, cz = c[0], c[1], c[2]
     if kind == 0:
-        return True, (0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 1.0, 0.0)
+        return True, FALL
     if kind == 4 or kind == 5:
         wa = -1 - g_other[g1]
         mx, my, mz = walls[wa, 0], walls[wa, 1], walls[wa, 2]
@@ -177,49 +234,117 @@ def build_motion(kind, g1, g2, pv, fixed, walls, body, tol, st):
                 dx, dy, dz = -dx, -dy, -dz
         n = math.sqrt(dx * dx + dy * dy + dz * dz)
         if n < 1e-12:
-            return False, none
+            return False, NO_MOTION
         return True, (0.0, dx / n, dy / n, dz / n, 0.0, 0.0, 0.0, 1.0, 0.0)
     sx, sy, sz = pivot_position(g1, pv, fixed)
     dx, dy, dz = cx - sx, cy - sy, cz - sz
     drawn = 0.0
     if kind == 1:
-        ux, uy, uz = -dy, dx, 0.0  # e_z × (c - s)
-        n = math.sqrt(ux * ux + uy * uy)
-        dn = math.sqrt(dx * dx + dy * dy + dz * dz)
-        if n <= tol * dn:
-            if dz <= 0.0:
-                return False, none  # hanging straight below the pivot: no swing lowers c
-            # c exactly above the pivot: every horizontal axis is equally steep (second
-            # order); draw one from the body's stream and count it
+        how, ux, uy = one_pivot_axis(dx, dy, dz, tol)
+        uz = 0.0
+        if how == AXIS_NONE:
+            return False, NO_MOTION  # hanging straight below the pivot: no swing lowers c
+        if how == AXIS_DRAW:
+            # c exactly above the pivot: draw the axis from the body's stream (counted)
             ang = 2.0 * math.pi * rng.uniform(st)
-            ux, uy, n = math.cos(ang), math.sin(ang), 1.0
+            ux, uy = math.cos(ang), math.sin(ang)
             drawn = 1.0
-        ux, uy = ux / n, uy / n
     else:
         if kind == 2:
             tx, ty, tz = pivot_position(g2, pv, fixed)
-            ux, uy, uz = tx - sx, ty - sy, tz - sz
+            how, ux, uy, uz = roll_axis(tx - sx, ty - sy, tz - sz, dx, dy, dz, tol)
         else:
             w = -1 - g_other[g2]
-            ux, uy, uz = walls[w, 0], walls[w, 1], walls[w, 2]
-        n = math.sqrt(ux * ux + uy * uy + uz * uz)
-        ux, uy, uz = ux / n, uy / n, uz / n
-        if abs(uz) > 1.0 - 1e-14:
-            return False, none  # vertical axis: c cannot descend
-        vx, vy, vz = cross(ux, uy, uz, dx, dy, dz)
-        vn = math.sqrt(vx * vx + vy * vy + vz * vz)
-        if vz > tol * vn:
-            ux, uy, uz = -ux, -uy, -uz
-        elif vz >= -tol * vn:
-            # c in the vertical plane of the axis: both senses equal to first order
-            par = dx * ux + dy * uy + dz * uz
-            if dz - par * uz <= 0.0:
-                return False, none  # below the axis: hanging on two
+            how, ux, uy, uz = roll_axis(walls[w, 0], walls[w, 1], walls[w, 2], dx, dy, dz, tol)
+        if how == AXIS_NONE:
+            return False, NO_MOTION
+        if how == AXIS_DRAW:
             if rng.uniform(st) < 0.5:
                 ux, uy, uz = -ux, -uy, -uz
             drawn = 1.0
     rref = _rref(body, sx, sy, sz)
     return True, (1.0, ux, uy, uz, sx, sy, sz, rref, drawn)
+
+
+#: what the rates of one contact say about a motion (:func:`rate_verdict`): it opens the contact
+#: to first order, or to second order; it closes it; both orders are neutral (the trial step decides)
+OPENS, OPENS_SECOND, CLOSES, NEUTRAL = 0, 1, 2, 3
+
+
+@step()
+def rate_verdict(g1, g2, tol_rate):
+    """The verdict (``OPENS`` ...) of the first and second rates ``g1``, ``g2`` of one contact's gap
+    (:func:`contact_rates`) on a motion: the first order decides unless it is within ``tol_rate``
+    of zero, then the second."""
+    if g1 > tol_rate:
+        return OPENS
+    if g1 < -tol_rate:
+        return CLOSES
+    if g2 > tol_rate:
+        return OPENS_SECOND
+    if g2 < -tol_rate:
+        return CLOSES
+    return NEUTRAL
+
+
+@step()
+def descent(mv, vz, vn, az, bound, tol_steep):
+    """Whether the motion ``mv`` lowers the centre of mass, whose velocity has the vertical
+    component ``vz`` of the speed ``vn`` and whose acceleration has ``az`` (:func:`velocity`):
+    to first order, or to second order when the first is within ``tol_steep`` of zero.
+    Returns ``(descends, steepness, n2)``: the steepness ``vz / vn`` (``-1e-300`` at second
+    order, so that any first-order descent is steeper) and 1 if second order decided."""
+    if vz < -tol_steep:
+        return True, vz / vn, 0
+    if vz <= tol_steep:
+        scale = mv[7] if mv[0] != 0.0 else bound
+        if az * scale < -tol_steep:
+            return True, -1e-300, 1
+    return False, 0.0, 0
+
+
+@step()
+def replaces(steep, best_steep, best_kind, tol_steep):
+    """Whether an allowed motion of steepness ``steep`` replaces the best one so far.
+    Candidates come with fewer kept pivots first; one with more replaces one with fewer only if
+    it is steeper beyond the tolerance: at a release the freed motion and the constrained one
+    are tangent (equally steep) and the freed one must win."""
+    return steep < best_steep - tol_steep or (best_kind < 0 and steep < best_steep)
+
+
+@step()
+def n_candidates(ng):
+    """How many candidate motions a body with ``ng`` pivots has: free fall, one per pivot, one
+    per pair of pivots."""
+    return 1 + ng + ng * (ng - 1) // 2
+
+
+@step()
+def candidate(idx, ng, g_other, p1, p2):
+    """The ``idx``-th candidate motion of a body with the pivots ``g_other[:ng]`` (the other
+    parties): free fall, then the motion about each pivot, then about each pair ``(p1, p2)`` in
+    order (``p1``, ``p2`` start at 0, 1 and are advanced here). Returns
+    ``(kind, ga, gb, p1, p2)``."""
+    if idx == 0:
+        return 0, -1, -1, p1, p2
+    if idx <= ng:
+        return (1 if g_other[idx - 1] >= 0 else 4), idx - 1, -1, p1, p2
+    kind, ga, gb = pair_kind(p1, p2, g_other)
+    p2 += 1
+    if p2 == ng:
+        p1 += 1
+        p2 = p1 + 1
+    return kind, ga, gb, p1, p2
+
+
+@step(arrays=True)
+def count_resolutions(counters, n2, n3, mv):
+    """Count how the chosen motion ``mv`` was decided: contacts at second order (``n2``), by the
+    trial step (``n3``), and a tie drawn from the stream."""
+    counters[C_SECOND_ORDER] += n2
+    counters[C_TRIAL_STEP] += n3
+    if mv[8] != 0.0:
+        counters[C_RANDOM_AXIS] += 1
 
 
 @step()
@@ -254,35 +379,24 @@ def evaluate(mv, kept1, kept2, body, ck, nk, fixed, walls, prm):
     tol_rate, tol_steep, trial = prm.tol_rate, prm.tol_steep, prm.trial
     c, P, bscale = body.c, body.P, body.bound
     vx, vy, vz, ax, ay, az = velocity(mv, c[0], c[1], c[2])
-    vn = math.sqrt(vx * vx + vy * vy + vz * vz)
-    n2 = 0
-    n3 = 0
-    if vz < -tol_steep:
-        steep = vz / vn
-    elif vz <= tol_steep:
-        scale = mv[7] if mv[0] != 0.0 else bscale
-        if az * scale < -tol_steep:
-            steep = -1e-300
-            n2 += 1
-        else:
-            return False, 0.0, 0, 0
-    else:
+    descends, steep, n2 = descent(mv, vz, math.sqrt(vx * vx + vy * vy + vz * vz), az, bscale, tol_steep)
+    if not descends:
         return False, 0.0, 0, 0
+    n3 = 0
     step = trial if mv[0] != 0.0 else trial * bscale
     for k in range(nk):
         g = ck.group[k]
         if g == kept1 or g == kept2:
             continue
         g1, g2 = contact_rates(mv, k, body, ck, fixed, walls)
-        if g1 > tol_rate:
+        verdict = rate_verdict(g1, g2, tol_rate)
+        if verdict == OPENS:
             continue
-        if g1 < -tol_rate:
+        if verdict == CLOSES:
             return False, 0.0, 0, 0
-        if g2 > tol_rate:
+        if verdict == OPENS_SECOND:
             n2 += 1
             continue
-        if g2 < -tol_rate:
-            return False, 0.0, 0, 0
         i = ck.sphere[k]
         x, y, z = displace(mv, step, P[i, 0], P[i, 1], P[i, 2])
         before = contact_gap(k, body, ck, fixed, walls, P[i, 0], P[i, 1], P[i, 2])
@@ -315,27 +429,16 @@ def select(body, ck, nk, pv, ng, fixed, walls, prm, st, counters):
     are drawn from the stream ``st``). Returns ``(kind, g1, g2, mv)``; ``kind = -1`` when none
     is allowed (the body is stable). The resolutions of the chosen motion are counted."""
     g_other, tol_steep = pv.other, prm.tol_steep
-    best_kind, best_g1, best_g2 = -1, -1, -1
-    best_mv = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0)
+    # not -1: replaces would also be compiled for Literal[int](-1)
+    best_kind, best_g1, best_g2 = np.int64(-1), -1, -1
+    best_mv = NO_MOTION
     best_steep = 0.0
     best_n2 = 0
     best_n3 = 0
-    n_single = ng
-    n_total = 1 + ng + ng * (ng - 1) // 2
-    g1 = np.int64(0)  # not 0: pair_kind would also be compiled for Literal[int](0)
-    g2 = np.int64(1)
-    for idx in range(n_total):
-        if idx == 0:
-            kind, a, b = 0, -1, -1
-        elif idx <= n_single:
-            a = idx - 1
-            kind, b = (1 if g_other[a] >= 0 else 4), -1
-        else:
-            kind, a, b = pair_kind(g1, g2, g_other)
-            g2 += 1
-            if g2 == ng:
-                g1 += 1
-                g2 = g1 + 1
+    p1 = np.int64(0)  # not 0: candidate would also be compiled for Literal[int](0)
+    p2 = np.int64(1)
+    for idx in range(n_candidates(ng)):
+        kind, a, b, p1, p2 = candidate(idx, ng, g_other, p1, p2)
         ok, mv = build_motion(kind, a, b, pv, fixed, walls, body, tol_steep, st)
         if not ok:
             continue
@@ -350,17 +453,11 @@ def select(body, ck, nk, pv, ng, fixed, walls, prm, st, counters):
             if allowed:
                 mv = alt
                 break
-        # candidates come with fewer kept pivots first; one with more replaces one with fewer
-        # only if it is steeper beyond the tolerance: at a release the freed motion and the
-        # constrained one are tangent (equally steep) and the freed one must win
-        if allowed and (steep < best_steep - tol_steep or (best_kind < 0 and steep < best_steep)):
+        if allowed and replaces(steep, best_steep, best_kind, tol_steep):
             best_kind, best_g1, best_g2, best_mv, best_steep = kind, a, b, mv, steep
             best_n2, best_n3 = n2, n3
             if kind == 0:
                 break  # free fall is the steepest motion there is
     if best_kind >= 0:
-        counters[C_SECOND_ORDER] += best_n2
-        counters[C_TRIAL_STEP] += best_n3
-        if best_mv[8] != 0.0:
-            counters[C_RANDOM_AXIS] += 1
+        count_resolutions(counters, best_n2, best_n3, best_mv)
     return best_kind, best_g1, best_g2, best_mv

@@ -34,9 +34,9 @@ import numpy as np
 from numba import uint64
 
 from ._jit import entry, step
-from .._codes import (C_CANDIDATES, C_EVENTS, C_MAX_EVENTS, C_RANDOM_AXIS, C_SECOND_ORDER, C_STICKY, C_TRIAL_STEP,
-                      C_WINDOWS, EV_BOTTOM, EV_CONTACT, EV_RELEASE, ST_CONTACTS_FULL, ST_FELL_OUT, ST_GRID_FULL,
-                      ST_NO_FIT, ST_OK, ST_SPHERES_FULL, ST_TOO_MANY_CONTACTS)
+from .._codes import (C_CANDIDATES, C_EVENTS, C_MAX_EVENTS, C_STICKY, C_WINDOWS, EV_BOTTOM, EV_CONTACT, EV_RELEASE,
+                      ST_CONTACTS_FULL, ST_FELL_OUT, ST_GRID_FULL, ST_NO_FIT, ST_OK, ST_SPHERES_FULL,
+                      ST_TOO_MANY_CONTACTS)
 from .bookkeeping import copy_into, count_event, count_resting_state, guard_fired, reached_joins, touches_wall
 from .events import consider, rotation_event
 from .loop import group_contacts, lowest_start
@@ -45,8 +45,10 @@ from .geometry import (INF, TWO_PI, arc_window_box, bottom_angle, cross, height_
                        sphere_contact_distance, sphere_recontact_angle, window_angles)
 from .grid import (box_cells, cell_shift, depth_below, fits, insert_sphere, search_cell, wrap_index,
                    wrap_shifted)
-from .motion import (alternative, pivot_position, contact_normal, displace, displace_trig, n_alternatives, sphere_gap, sphere_rates,
-                     velocity, wall_gap, wall_rates)
+from .motion import (AXIS_DRAW, AXIS_NONE, CLOSES, FALL, NO_MOTION, OPENS, OPENS_SECOND, alternative, candidate,
+                     contact_normal, count_resolutions, descent, displace, displace_trig, distance, far_side,
+                     n_alternatives, n_candidates, one_pivot_axis, pivot_position, rate_verdict, replaces, roll_axis,
+                     sphere_gap, sphere_rates, velocity, wall_gap, wall_rates)
 from .rng import _GOLDEN, _M1, _M2, _mix
 
 _INV53 = 1.0 / 9007199254740992.0
@@ -77,46 +79,30 @@ def next_uniform(s):
 def _build(kind, sx, sy, sz, tx, ty, tz, cx, cy, cz, px, py, pz, a, tol, s):
     """``motion.build_motion`` for kinds 0, 1, 2 and a one-sphere body. Returns
     ``(ok, mv, state)``."""
-    none = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0)
     if kind == 0:
-        return True, (0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 1.0, 0.0), s
+        return True, FALL, s
     dx, dy, dz = cx - sx, cy - sy, cz - sz
     drawn = 0.0
     if kind == 1:
-        ux, uy, uz = -dy, dx, 0.0
-        n = math.sqrt(ux * ux + uy * uy)
-        dn = math.sqrt(dx * dx + dy * dy + dz * dz)
-        if n <= tol * dn:
-            if dz <= 0.0:
-                return False, none, s
+        how, ux, uy = one_pivot_axis(dx, dy, dz, tol)
+        uz = 0.0
+        if how == AXIS_NONE:
+            return False, NO_MOTION, s
+        if how == AXIS_DRAW:
             s, u = next_uniform(s)
             ang = 2.0 * math.pi * u
-            ux, uy, n = math.cos(ang), math.sin(ang), 1.0
+            ux, uy = math.cos(ang), math.sin(ang)
             drawn = 1.0
-        ux, uy = ux / n, uy / n
     else:
-        ux, uy, uz = tx - sx, ty - sy, tz - sz
-        n = math.sqrt(ux * ux + uy * uy + uz * uz)
-        ux, uy, uz = ux / n, uy / n, uz / n
-        if abs(uz) > 1.0 - 1e-14:
-            return False, none, s
-        vx, vy, vz = cross(ux, uy, uz, dx, dy, dz)
-        vn = math.sqrt(vx * vx + vy * vy + vz * vz)
-        if vz > tol * vn:
-            ux, uy, uz = -ux, -uy, -uz
-        elif vz >= -tol * vn:
-            par = dx * ux + dy * uy + dz * uz
-            if dz - par * uz <= 0.0:
-                return False, none, s
+        how, ux, uy, uz = roll_axis(tx - sx, ty - sy, tz - sz, dx, dy, dz, tol)
+        if how == AXIS_NONE:
+            return False, NO_MOTION, s
+        if how == AXIS_DRAW:
             s, u = next_uniform(s)
             if u < 0.5:
                 ux, uy, uz = -ux, -uy, -uz
             drawn = 1.0
-    # motion._rref with one sphere
-    r = math.sqrt((cx - sx) ** 2 + (cy - sy) ** 2 + (cz - sz) ** 2)
-    d = math.sqrt((px - sx) ** 2 + (py - sy) ** 2 + (pz - sz) ** 2) + a
-    if d > r:
-        r = d
+    r = far_side(distance(cx, cy, cz, sx, sy, sz), px, py, pz, a, sx, sy, sz)
     return True, (1.0, ux, uy, uz, sx, sy, sz, r, drawn), s
 
 
@@ -276,26 +262,13 @@ def _evaluate(mv, kind, ga, gb, c, a, bscale, nk, ck, fixed, walls, prm, trig, b
     for k_alt in range(n_alt):
         mv = alternative(kind, mv0, k_alt, n_alt)
         vx, vy, vz, ax, ay, az = velocity(mv, cx, cy, cz)
-        vn = math.sqrt(vx * vx + vy * vy + vz * vz)
-        n2 = 0
+        allowed, steep, n2 = descent(mv, vz, math.sqrt(vx * vx + vy * vy + vz * vz), az, bscale, tol_steep)
         n3 = 0
-        allowed = True
-        if vz < -tol_steep:
-            steep = vz / vn
-        elif vz <= tol_steep:
-            sc = mv[7] if mv[0] != 0.0 else bscale
-            if az * sc < -tol_steep:
-                steep = -1e-300
-                n2 += 1
-            else:
-                allowed = False
-        else:
-            allowed = False
         if not allowed:
             continue
         # a motion that cannot replace the best one needs no contact tests (a drawn one does:
         # whether it is blocked decides whether the others are tried)
-        if n_alt == 1 and not (steep < best_steep - tol_steep or (best_kind < 0 and steep < best_steep)):
+        if n_alt == 1 and not replaces(steep, best_steep, best_kind, tol_steep):
             allowed = False
             break
         step = trial if mv[0] != 0.0 else trial * bscale
@@ -311,17 +284,15 @@ def _evaluate(mv, kind, ga, gb, c, a, bscale, nk, ck, fixed, walls, prm, trig, b
             else:
                 w = -1 - j
                 r1, r2 = wall_rates(mv, walls[w, 0], walls[w, 1], walls[w, 2], bscale, vx, vy, vz, ax, ay, az)
-            if r1 > tol_rate:
+            verdict = rate_verdict(r1, r2, tol_rate)
+            if verdict == OPENS:
                 continue
-            if r1 < -tol_rate:
+            if verdict == CLOSES:
                 allowed = False
                 break
-            if r2 > tol_rate:
+            if verdict == OPENS_SECOND:
                 n2 += 1
                 continue
-            if r2 < -tol_rate:
-                allowed = False
-                break
             x, y, z = displace_trig(mv, step, cos_trial, sin_trial, px, py, pz)
             if j >= 0:
                 qx, qy, qz = fpos[j, 0] + ck.sx[kk], fpos[j, 1] + ck.sy[kk], fpos[j, 2]
@@ -357,34 +328,14 @@ def _select(s, c, a, bscale, nk, ng, ck, pv, fixed, walls, prm, trig, counters):
             ck.nx[kk], ck.ny[kk], ck.nz[kk], ck.d[kk] = contact_normal(px, py, pz, fpos[j, 0], fpos[j, 1],
                                                                         fpos[j, 2], ck.sx[kk], ck.sy[kk])
     best_kind, bg1, bg2 = np.int64(-1), -1, -1
-    best_mv = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0)
+    best_mv = NO_MOTION
     best_steep = 0.0
     best_n2 = 0
     best_n3 = 0
-    n_total = 1 + ng + ng * (ng - 1) // 2
-    a1 = 0
-    a2 = 1
-    for idx in range(n_total):
-        if idx == 0:
-            kind, ga, gb = 0, -1, -1
-        elif idx <= ng:
-            ga = idx - 1
-            kind, gb = (1 if pv.other[ga] >= 0 else 4), -1
-        else:
-            s1 = pv.other[a1] >= 0
-            s2 = pv.other[a2] >= 0
-            if s1 and s2:
-                kind, ga, gb = 2, a1, a2
-            elif s1:
-                kind, ga, gb = 3, a1, a2
-            elif s2:
-                kind, ga, gb = 3, a2, a1
-            else:
-                kind, ga, gb = 5, a1, a2
-            a2 += 1
-            if a2 == ng:
-                a1 += 1
-                a2 = a1 + 1
+    p1 = np.int64(0)  # not 0: candidate would also be compiled for Literal[int](0)
+    p2 = np.int64(1)
+    for idx in range(n_candidates(ng)):
+        kind, ga, gb, p1, p2 = candidate(idx, ng, pv.other, p1, p2)
         if kind >= 3:
             continue  # horizontal walls only: these motions do not exist
         if kind == 0:
@@ -401,16 +352,13 @@ def _select(s, c, a, bscale, nk, ng, ck, pv, fixed, walls, prm, trig, counters):
                                                best_kind, best_steep)
         if not allowed:
             continue
-        if steep < best_steep - tol_steep or (best_kind < 0 and steep < best_steep):
+        if replaces(steep, best_steep, best_kind, tol_steep):
             best_kind, bg1, bg2, best_mv, best_steep = kind, ga, gb, mv, steep
             best_n2, best_n3 = n2, n3
             if kind == 0:
                 break
     if best_kind >= 0:
-        counters[C_SECOND_ORDER] += best_n2
-        counters[C_TRIAL_STEP] += best_n3
-        if best_mv[8] != 0.0:
-            counters[C_RANDOM_AXIS] += 1
+        count_resolutions(counters, best_n2, best_n3, best_mv)
     return best_kind, bg1, bg2, best_mv, s
 
 
