@@ -145,14 +145,14 @@ class _State:
             # the sphere kernel's work buffers: the contact list of the body being deposited, its
             # pivots and the tie list (one allocation each: the rows of one (n, 4096) block would
             # lie a multiple of 4 KiB apart and compete for one L1 cache set)
-            from ._kernels.state import SphereContacts, SpherePivots, Ties
+            from ._kernels.state import SphereContacts, SpherePivots
 
             kcap = 4096
             self.sphere_contacts = SphereContacts(*(np.empty(kcap, dtype=np.int64 if f in ("other", "group") else float)
                                                     for f in SphereContacts._fields))
             self.sphere_pivots = SpherePivots(*(np.empty(kcap, dtype=np.int64 if f == "other" else float)
                                                 for f in SpherePivots._fields))
-            self.ties = Ties(*(np.empty(64, dtype=np.int64 if f in ("i", "j") else float) for f in Ties._fields))
+            self.ties = np.empty((64, 4))
         else:
             self.body_tpl = _memory.zeros(n, dtype=np.int32)
             self.body_scale = _memory.zeros(n)

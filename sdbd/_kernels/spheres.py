@@ -38,7 +38,7 @@ from .._codes import (C_CANDIDATES, C_EVENTS, C_MAX_EVENTS, C_STICKY, C_WINDOWS,
                       ST_CONTACTS_FULL, ST_FELL_OUT, ST_GRID_FULL, ST_NO_FIT, ST_OK, ST_SPHERES_FULL,
                       ST_TOO_MANY_CONTACTS)
 from .bookkeeping import copy_into, count_event, count_resting_state, guard_fired, reached_joins, touches_wall
-from .events import consider, rotation_event
+from .events import rotation_event
 from .loop import group_contacts, lowest_start
 from .geometry import (INF, TWO_PI, arc_window_box, bottom_angle, cross, height_crossing_angle, pivot_release_angle,
                        plane_contact_angle, plane_contact_distance, plane_recontact_angle, sincos, sphere_contact_angle,
@@ -52,9 +52,6 @@ from .motion import (AXIS_DRAW, AXIS_NONE, CLOSES, FALL, NO_MOTION, OPENS, OPENS
 from .rng import _GOLDEN, _M1, _M2, _mix
 
 _INV53 = 1.0 / 9007199254740992.0
-#: the body sphere of every contact and tie (a body is one sphere), an ``int64`` as the general
-#: kernel's sphere indices are, so that the steps both kernels call are compiled once
-ONLY_SPHERE = np.int64(0)
 
 
 # ------------------------------------------------------------------ scalar random stream
@@ -116,6 +113,33 @@ def _contact_with(j, sx, sy, ck, nk):
         if ck.other[kk] == j and ck.sx[kk] == sx and ck.sy[kk] == sy:
             return kk
     return -1
+
+
+@step(arrays=True)
+def _consider(t, j, sx, sy, best, tie_eps, ties, ntie):
+    """``events.consider`` for one-sphere bodies on a ``(64, 4)`` float array of rows
+    ``(j, sx, sy, t)``: the :class:`~sdbd._kernels.state.Ties` record's five arrays made the
+    10⁶-sphere run 2.5 % slower (``benchmarks/bench_engine.py``, paired runs)."""
+    if t > best + tie_eps:
+        return best, ntie
+    if t < best:
+        best = t
+        n = 0
+        for q in range(ntie):
+            if ties[q, 3] <= best + tie_eps:
+                ties[n, 0], ties[n, 1], ties[n, 2], ties[n, 3] = ties[q, 0], ties[q, 1], ties[q, 2], ties[q, 3]
+                n += 1
+        ntie = n
+    for q in range(ntie):
+        if ties[q, 0] == j and ties[q, 1] == sx and ties[q, 2] == sy:
+            if t < ties[q, 3]:
+                ties[q, 3] = t
+            return best, ntie
+    if ntie < ties.shape[0]:
+        ties[ntie, 0], ties[ntie, 1], ties[ntie, 2], ties[ntie, 3] = j, sx, sy, t
+        ntie += 1
+    return best, ntie
+
 
 
 @step(arrays=True)
@@ -427,7 +451,7 @@ def _rotation_contacts(mv, g1, g2, c, a, lim, tie_eps, cell, nk, ck, walls, grid
             tt = plane_contact_angle(px, py, pz, a, walls[w, 0], walls[w, 1], walls[w, 2], walls[w, 3], ox, oy, oz,
                                      ux, uy, uz, search)
         if tt <= best + teps:
-            best, ntie = consider(tt, ONLY_SPHERE, j, 0.0, 0.0, best, teps, ties, ntie)
+            best, ntie = _consider(tt, j, 0.0, 0.0, best, teps, ties, ntie)
     if best < search:
         search = best
     # geometry.decompose of p about the axis
@@ -488,7 +512,7 @@ def _rotation_contacts(mv, g1, g2, c, a, lim, tie_eps, cell, nk, ck, walls, grid
                                             tt = sphere_contact_angle(px, py, pz, fx, fy, fz, a + bj, ox, oy, oz, ux,
                                                                       uy, uz, search)
                                         if tt <= best + teps:
-                                            best, ntie = consider(tt, ONLY_SPHERE, np.int64(j), shx, shy, best, teps,
+                                            best, ntie = _consider(tt, np.int64(j), shx, shy, best, teps,
                                                                   ties, ntie)
                             j = nxt[j]
         counters[C_CANDIDATES] += ncand
@@ -519,7 +543,7 @@ def _fall_contacts(mv, c, a, tie_eps, cell, nk, ck, walls, grid, fixed, counters
             continue
         tt = plane_contact_distance(px, py, pz, a, walls[w, 0], walls[w, 1], walls[w, 2], walls[w, 3], vx, vy, vz)
         if tt <= best + tie_eps:
-            best, ntie = consider(tt, ONLY_SPHERE, j, 0.0, 0.0, best, tie_eps, ties, ntie)
+            best, ntie = _consider(tt, j, 0.0, 0.0, best, tie_eps, ties, ntie)
     search = min(INF, best)
     if not math.isfinite(search) and vz < 0.0:
         zmin = INF
@@ -566,7 +590,7 @@ def _fall_contacts(mv, c, a, tie_eps, cell, nk, ck, walls, grid, fixed, counters
                                 if kf < 0:
                                     tt = sphere_contact_distance(px, py, pz, fx, fy, fz, a + bj, vx, vy, vz)
                                     if tt <= best + tie_eps:
-                                        best, ntie = consider(tt, ONLY_SPHERE, np.int64(j), shx, shy, best, tie_eps,
+                                        best, ntie = _consider(tt, np.int64(j), shx, shy, best, tie_eps,
                                                               ties, ntie)
                             j = nxt[j]
         counters[C_CANDIDATES] += ncand
@@ -600,8 +624,8 @@ def _new_contacts(c, a, nk, ntie, ev, step, prm, walls, fixed, counters, ck, tie
     for qq in range(ntie):
         if nk >= ck.other.shape[0]:
             return ST_TOO_MANY_CONTACTS, nk
-        j = ties.j[qq]
-        tsx, tsy = ties.sx[qq], ties.sy[qq]
+        j = int(ties[qq, 0])
+        tsx, tsy = ties[qq, 1], ties[qq, 2]
         # a contact that opened and closes again within the motion is still in the list (its
         # gap is within the touch tolerance): record it once
         if _contact_with(j, tsx, tsy, ck, n_old) >= 0:
@@ -611,7 +635,7 @@ def _new_contacts(c, a, nk, ntie, ev, step, prm, walls, fixed, counters, ck, tie
             gap = sphere_gap(px, py, pz, fpos[j, 0] + tsx, fpos[j, 1] + tsy, fpos[j, 2], a, frad[j])
         else:
             gap = wall_gap(walls, -1 - j, px, py, pz, a)
-        if reached_joins(gap, a, ev, ties.t[qq], step, prm, counters):
+        if reached_joins(gap, a, ev, ties[qq, 3], step, prm, counters):
             nk += 1
     return ST_OK, nk
 
@@ -665,7 +689,7 @@ def run_spheres(k0, k1, seed, prm, tpl, box, drops, grid, fixed, bodies, log, ck
     contacts) until no motion is allowed, freeze. The arguments are the records of
     :mod:`sdbd._kernels.state` (``bodies`` a :class:`SphereBodies`) and the work buffers: the
     contact list ``ck`` (:class:`SphereContacts`), its pivots ``pv`` (:class:`SpherePivots`) and
-    the tie list ``ties`` (:class:`Ties`). Returns ``(status, k)`` like
+    the tie list ``ties`` (rows ``(party, sx, sy, t)``). Returns ``(status, k)`` like
     ``loop.run``."""
     counters = log.counters
     walls = box.walls
