@@ -30,3 +30,28 @@ def test_a_suite_resumes_from_the_store_without_its_cache(tmp_path):
     assert second["timing"]["n_run"] == 0 and second["timing"]["n_from_store"] == len(files)
     for tid, t in first["tasks"].items():
         assert second["tasks"][tid]["metrics"] == t["metrics"]
+
+
+def test_store_only_reports_what_is_stored_and_runs_nothing(tmp_path):
+    """``--store-only`` renders a partial report: the stored results as they are, the task
+    without one as ``not_run`` (named in the report), and nothing is run or stored."""
+    out, store = tmp_path / "out", tmp_path / "store"
+    assert main(["--suite", "tiny", "--out", str(out), "--scheduler", "none", "--no-report",
+                 "--store", str(store)]) == 0
+    first = _summary(out)
+    dropped = sorted(store.glob("*.json"))[0]
+    gone = json.loads(dropped.read_text())["id"]
+    dropped.unlink()
+    shutil.rmtree(out / "cache")
+    assert main(["--suite", "tiny", "--out", str(out), "--scheduler", "none", "--store", str(store),
+                 "--store-only"]) == 3
+    second = _summary(out)
+    assert second["timing"]["n_run"] == 0 and second["timing"]["n_not_run"] == 1
+    assert second["tasks"][gone]["status"] == "not_run" and second["tasks"][gone]["metrics"] == {}
+    for tid, t in first["tasks"].items():
+        if tid != gone:
+            assert second["tasks"][tid]["metrics"] == t["metrics"]
+    assert len(list(store.glob("*.json"))) == len(first["tasks"]) - 1
+    report = (out / "report.md").read_text()
+    assert f"Partial report: 1 of {len(first['tasks'])} tasks have no result yet" in report
+    assert f"`{gone}`" in report.split("## 6.")[1]

@@ -56,6 +56,9 @@ def _parser():
                    help="metrics store: every finished task's result (metrics, no beds) is kept in DIR as it "
                         "ends and reused by a later run with the same software versions, on any machine "
                         "(commit it with the report, e.g. reports/full/store)")
+    p.add_argument("--store-only", action="store_true",
+                   help="run nothing: report the tasks that have a result in the cache or the --store, and "
+                        "list the others as not_run (a partial report of a suite that takes several sittings)")
     p.add_argument("--retry-failed", action="store_true", help="rerun cached failed runs too")
     p.add_argument("--select", action="append", default=[],
                    help="run only tasks whose id contains this text (repeatable)")
@@ -172,7 +175,8 @@ def main(argv=None):
     versions = software_versions()
     print(f"suite {args.suite}: {len(tasks)} tasks -> {out} (scheduler {args.scheduler})", file=sys.stderr)
     results, stats = run_suite(tasks, out, versions, scheduler=args.scheduler, n_workers=args.workers,
-                               retry_failed=args.retry_failed, cache_dir=args.cache, store_dir=args.store)
+                               retry_failed=args.retry_failed, cache_dir=args.cache, store_dir=args.store,
+                               run_missing=not args.store_only)
     stats["total_seconds"] = time.time() - t0
     summary = build_summary(results, args.suite, _command(args), versions, stats)
     summary["cache_dir"] = str(args.cache or (out / "cache"))
@@ -206,4 +210,7 @@ def main(argv=None):
         for f in cmp["failures"]:
             print(f"  MOVED {f}", file=sys.stderr)
         return 1
+    if stats.get("n_not_run"):
+        print(f"{stats['n_not_run']} task(s) not run (--store-only): the report is partial", file=sys.stderr)
+        return 3
     return 0

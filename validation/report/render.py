@@ -6,6 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .runner import NOT_RUN
+
 __all__ = ["write_report"]
 
 ENGINE_COLORS = {"sdbd": "#1f77b4", "sdbd-matched": "#7fb7e6", "liggghts": "#d62728", "yade": "#2ca02c"}
@@ -354,8 +356,13 @@ def write_report(out, results, summary, comparison=None):
         add(f"Run times are wall times of one task on one core. Load average (1, 5, 15 min) at the start "
             f"{la[0]}, at the end {la[1]} on {summary['machine'].get('cpus')} cores: a load above the core "
             "count means other jobs shared the machine and the run times are inflated accordingly.\n")
-    bad = [r for r in results if r["status"] not in ("ok", "refused") or
-           (r["task"].get("expect") == "refused" and r["status"] != "refused")]
+    not_run = [r for r in results if r["status"] == NOT_RUN]
+    bad = [r for r in results if r["status"] not in ("ok", "refused", NOT_RUN) or
+           (r["task"].get("expect") == "refused" and r["status"] not in ("refused", NOT_RUN))]
+    if not_run:
+        add(f"**Partial report: {len(not_run)} of {len(results)} tasks have no result yet** (status `{NOT_RUN}`; "
+            "rendered with `--store-only` from the results computed so far). Every table, figure and conclusion "
+            "below uses only the tasks that ran; the others are listed in section 6.\n")
     if bad:
         add(f"**{len(bad)} run(s) did not finish as expected** — listed in section 6, with their error text.\n")
     if comparison is not None:
@@ -618,6 +625,8 @@ def write_report(out, results, summary, comparison=None):
             msg = (r.get("error") or "").replace("|", "/").replace("\n", " ")[:400]
             add(f"| {r['id']} | {r['status']} | {msg} |")
         add("")
+    if not_run:
+        add(f"Not run yet ({len(not_run)}): " + ", ".join(f"`{r['id']}`" for r in not_run) + ".\n")
     (out / "report.md").write_text("\n".join(L) + "\n")
 
 

@@ -62,6 +62,10 @@ def store_result(store_dir, key: str, res: dict) -> bool:
     return True
 
 
+#: the status of a task that ``run_suite(..., run_missing=False)`` found no result for
+NOT_RUN = "not_run"
+
+
 def _placeholder(spec, key, status, error):
     return {"id": spec["id"], "key": key, "task": spec, "status": status, "error": error, "metrics": {},
             "info": {}, "arrays": {}, "run": {}, "checks": {}, "passed": False if spec.get("checks") else None,
@@ -82,12 +86,13 @@ class _Progress:
 
 def run_suite(tasks, out_dir, versions, scheduler=None, n_workers=2, retry_failed=False,
               workdir_root=None, progress=True, order_longest_first=True, cache_dir=None, grace=120.0,
-              store_dir=None):
+              store_dir=None, run_missing=True):
     """Run ``tasks`` and return their results (same order as ``tasks``) and run statistics.
 
     ``cache_dir`` defaults to ``<out_dir>/cache``; suites may share one (``--cache``).
     ``store_dir``: the metrics store (see the module docstring), read after the cache and
-    written as each task ends."""
+    written as each task ends. ``run_missing=False`` runs nothing: a task with no result in the
+    cache or the store gets the status ``not_run`` (a partial report of what has been computed)."""
     out_dir = Path(out_dir)
     cache = Path(cache_dir) if cache_dir else out_dir / "cache"
     cache.mkdir(parents=True, exist_ok=True)
@@ -116,6 +121,11 @@ def run_suite(tasks, out_dir, versions, scheduler=None, n_workers=2, retry_faile
             todo.append(i)
     stats = {"n_tasks": len(tasks), "n_cached": len(tasks) - len(todo), "n_run": len(todo), "n_from_store": n_stored,
              "scheduler": "none" if scheduler == "none" else (scheduler or f"LocalCluster({n_workers})")}
+    if not run_missing:
+        for i in todo:
+            results[i] = _placeholder(tasks[i], keys[i], NOT_RUN, "not run yet: no result in the cache or the store")
+        stats["n_run"], stats["n_not_run"] = 0, len(todo)
+        todo = []
     t0 = time.time()
     if todo and scheduler == "none":
         for i in todo:
