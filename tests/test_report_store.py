@@ -48,6 +48,7 @@ def test_store_only_reports_what_is_stored_and_runs_nothing(tmp_path):
     second = _summary(out)
     assert second["timing"]["n_run"] == 0 and second["timing"]["n_not_run"] == 1
     assert second["tasks"][gone]["status"] == "not_run" and second["tasks"][gone]["metrics"] == {}
+    assert second["command"].endswith("--store-only")
     for tid, t in first["tasks"].items():
         if tid != gone:
             assert second["tasks"][tid]["metrics"] == t["metrics"]

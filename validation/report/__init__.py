@@ -96,6 +96,8 @@ def _command(args):
         parts.append(f"--cache {args.cache}")
     if args.store:
         parts.append(f"--store {args.store}")
+    if args.store_only:
+        parts.append("--store-only")
     return " ".join(parts)
 
 
