@@ -4,7 +4,9 @@
 scene whose bodies are all single spheres (template centre at the origin) and whose walls are
 all horizontal floors (normal ``+e_z``): every floating-point operation that decides the packing
 is the same, in the same order, so the two give the same packing bit for bit (the tests
-compare them). What differs is how the work is organised:
+compare them). The formulas and rules themselves are the general kernel's steps, called from
+here (``docs/ARCHITECTURE.md``, "The kernels", lists them). What differs is how the work is
+organised:
 
 * the loop (:func:`run_spheres`) reads as the model: draw a body, place it, then event by
   event select a motion (:func:`_select`), find the event that ends it (:func:`_rotation_limit`
