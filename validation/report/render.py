@@ -396,7 +396,7 @@ def write_report(out, results, summary, comparison=None):
                 continue
             eng = ENGINE_LABEL[r["task"]["engine"]] + (" (DEM base)" if r["task"].get("params", {}).get("matched")
                                                         else "") \
-                + (f" ({len(r['seeds'])} seeds)" if r.get("seeds") else "")
+                + (f" ({len(r['seeds'])} seed{'s' if len(r['seeds']) > 1 else ''})" if r.get("seeds") else "")
             add(f"| {sc} | {eng} | {r['task']['scene']['count']} | {_fmt(_v(r, 'phi_bulk'), _e(r, 'phi_bulk'))} | "
                 f"{_fmt(_v(r, 'z_sphere'), _e(r, 'z_sphere'), 3)} | {_fmt(_v(r, 'z_body'), _e(r, 'z_body'), 3)} | "
                 f"{_fmt(_v(r, 'S_vertical'), _e(r, 'S_vertical'), 3)} | {_t(r.get('wall_time'))} | {r['status']} |")
