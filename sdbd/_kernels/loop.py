@@ -57,10 +57,7 @@ def lowest_start(grid, walls, x, y, a, margin, dz):
         t_lev = column_top(gi, gf, lev, grid.col_top, x - reach, x + reach, y - reach, y + reach)
         if t_lev > top:
             top = t_lev
-    cz = -INF
-    need = top + a + margin - dz
-    if need > cz:
-        cz = need
+    cz = top + a + margin - dz
     for w in range(walls.shape[0]):
         mz = walls[w, 2]
         if mz > 1e-12:

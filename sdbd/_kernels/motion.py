@@ -146,7 +146,7 @@ def displace(mv, step, x, y, z):
 @step()
 def sphere_gap(x, y, z, qx, qy, qz, a, b):
     """Gap between a sphere of radius ``a`` centred at ``x`` and one of radius ``b`` at ``q``."""
-    return math.sqrt((x - qx) ** 2 + (y - qy) ** 2 + (z - qz) ** 2) - a - b
+    return distance(x, y, z, qx, qy, qz) - a - b
 
 
 @step(arrays=True)
@@ -288,12 +288,13 @@ def rate_verdict(g1, g2, tol_rate):
 
 
 @step()
-def descent(mv, vz, vn, az, bound, tol_steep):
-    """Whether the motion ``mv`` lowers the centre of mass, whose velocity has the vertical
-    component ``vz`` of the speed ``vn`` and whose acceleration has ``az`` (:func:`velocity`):
-    to first order, or to second order when the first is within ``tol_steep`` of zero.
-    Returns ``(descends, steepness, n2)``: the steepness ``vz / vn`` (``-1e-300`` at second
-    order, so that any first-order descent is steeper) and 1 if second order decided."""
+def descent(mv, vx, vy, vz, az, bound, tol_steep):
+    """Whether the motion ``mv`` lowers the centre of mass, whose velocity is ``v`` and whose
+    acceleration has the vertical component ``az`` (:func:`velocity`): to first order, or to
+    second order when the first is within ``tol_steep`` of zero. Returns
+    ``(descends, steepness, n2)``: the steepness ``vz / |v|`` (``-1e-300`` at second order, so
+    that any first-order descent is steeper) and 1 if second order decided."""
+    vn = math.sqrt(vx * vx + vy * vy + vz * vz)
     if vz < -tol_steep:
         return True, vz / vn, 0
     if vz <= tol_steep:
@@ -379,7 +380,7 @@ def evaluate(mv, kept1, kept2, body, ck, nk, fixed, walls, prm):
     tol_rate, tol_steep, trial = prm.tol_rate, prm.tol_steep, prm.trial
     c, P, bscale = body.c, body.P, body.bound
     vx, vy, vz, ax, ay, az = velocity(mv, c[0], c[1], c[2])
-    descends, steep, n2 = descent(mv, vz, math.sqrt(vx * vx + vy * vy + vz * vz), az, bscale, tol_steep)
+    descends, steep, n2 = descent(mv, vx, vy, vz, az, bscale, tol_steep)
     if not descends:
         return False, 0.0, 0, 0
     n3 = 0

@@ -120,8 +120,8 @@ def _contact_with(j, sx, sy, ck, nk):
 @step(arrays=True)
 def _consider(t, j, sx, sy, best, tie_eps, ties, ntie):
     """``events.consider`` for one-sphere bodies on a ``(64, 4)`` float array of rows
-    ``(j, sx, sy, t)``: the :class:`~sdbd._kernels.state.Ties` record's five arrays made the
-    10⁶-sphere run 2.5 % slower (``benchmarks/bench_engine.py``, paired runs)."""
+    ``(j, sx, sy, t)``: with the :class:`~sdbd._kernels.state.Ties` record's five arrays the
+    sphere loop ran measurably slower (``docs/benchmarks.md``)."""
     if t > best + tie_eps:
         return best, ntie
     if t < best:
@@ -288,7 +288,7 @@ def _evaluate(mv, kind, ga, gb, c, a, bscale, nk, ck, fixed, walls, prm, trig, b
     for k_alt in range(n_alt):
         mv = alternative(kind, mv0, k_alt, n_alt)
         vx, vy, vz, ax, ay, az = velocity(mv, cx, cy, cz)
-        allowed, steep, n2 = descent(mv, vz, math.sqrt(vx * vx + vy * vy + vz * vz), az, bscale, tol_steep)
+        allowed, steep, n2 = descent(mv, vx, vy, vz, az, bscale, tol_steep)
         n3 = 0
         if not allowed:
             continue
