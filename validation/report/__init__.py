@@ -58,7 +58,7 @@ def _parser():
                         "(commit it with the report, e.g. reports/full/store)")
     p.add_argument("--store-only", action="store_true",
                    help="run nothing: report the tasks that have a result in the cache or the --store, and "
-                        "list the others as not_run (a partial report of a suite that takes several sittings)")
+                        "list the others as not_run (a partial report of a suite too long to run in one go)")
     p.add_argument("--retry-failed", action="store_true", help="rerun cached failed runs too")
     p.add_argument("--select", action="append", default=[],
                    help="run only tasks whose id contains this text (repeatable)")
