@@ -72,6 +72,23 @@ def test_report_tables_seeds_fall_heights_and_p4(tmp_path):
     assert "LIGGGHTS sphere-mono (top): from a gap of 0.5 to 50 body extents φ_bulk changes by +0.0300" in text
 
 
+def test_engine_agreement_is_judged_scene_by_scene(tmp_path):
+    results = []
+    for scene, yade_phi in (("rod-3", 0.515), ("rod-4", 0.455)):
+        results.append(_res("sdbd", scene, "scene", params={"matched": True}, phi=0.4, z=6.0))
+        for s in (11, 12, 13):
+            results.append(_res("liggghts", scene, "scene", params={"seed": s}, phi=0.515 if scene == "rod-3" else 0.465))
+            results.append(_res("yade", scene, "scene", params={"seed": s}, phi=yade_phi))
+    render.write_report(tmp_path, results, _summary(results))
+    text = (tmp_path / "report.md").read_text()
+    para = text[text.index("**The two DEM engines.**"):].split("\n\n")[0]
+    # rod-4: -0.010 against a combined error of sqrt(2) * 0.002 / sqrt(3) = 0.00163: -6.1 sigma
+    assert "rod-3 (N = 500, 3 / 3 seeds) +0.0000" in para
+    assert "rod-4 (N = 500, 3 / 3 seeds) -0.0100 ± 0.0016 (-6.1σ)" in para
+    assert "Beyond 2.5σ: rod-4." in para and "looser bed in 1 of 2" in para
+    assert "largest difference is rod-4's, -0.0100" in para
+
+
 def test_full_suite_has_seed_repeats_fall_series_and_yade_sweep():
     tasks = get_suite("full")
     scene_runs = {}

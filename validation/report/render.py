@@ -436,6 +436,9 @@ def write_report(out, results, summary, comparison=None):
             add("Differences DEM − SDBD and between the engines (± combined standard error, significance in σ):\n")
             L.extend(lines)
             add("")
+    agreement = _engine_agreement(dem)
+    if agreement:
+        add(agreement + "\n")
     add(_limit_section(main, matched, dem, sweeps))
 
     # ------------------------------------------------------------------ 2. error vs time
@@ -720,6 +723,36 @@ def _sphere_friction_series(sweeps):
     return out
 
 
+ENGINE_AGREEMENT_SIGMA = 2.5  # |YADE - LIGGGHTS| in phi_bulk allowed, in combined standard errors
+
+
+def _engine_agreement(dem):
+    """One paragraph: YADE − LIGGGHTS in φ_bulk for every scene both engines ran, judged
+    against :data:`ENGINE_AGREEMENT_SIGMA` combined standard errors."""
+    rows = []
+    for (sc, eng, n), r in sorted(dem.items()):
+        lig = dem.get((sc, "liggghts", n))
+        if eng != "yade" or lig is None or not (_ok(r) and _ok(lig)):
+            continue
+        d = _diff(lig, r, "phi_bulk")
+        if d is not None:
+            rows.append((sc, n, d, len(r.get("seeds") or [None]), len(lig.get("seeds") or [None])))
+    if not rows:
+        return ""
+    beyond = [sc for sc, n, d, sy, sl in rows if abs(d[2]) > ENGINE_AGREEMENT_SIGMA]
+    largest = max(rows, key=lambda row: abs(row[2][0]))
+    text = ("**The two DEM engines.** YADE − LIGGGHTS in φ_bulk, the same scene in both (seed means, ± "
+            "combined standard error): "
+            + "; ".join(f"{sc} (N = {n}, {sy} / {sl} seeds) {_fmt_diff(d)}" for sc, n, d, sy, sl in rows) + ". ")
+    if beyond:
+        text += f"Beyond {ENGINE_AGREEMENT_SIGMA:g}σ: {', '.join(beyond)}. "
+    else:
+        text += f"Within {ENGINE_AGREEMENT_SIGMA:g}σ in all {len(rows)} scenes. "
+    text += (f"YADE gives the looser bed in {sum(d[0] < 0 for _, _, d, _, _ in rows)} of {len(rows)}; the "
+             f"largest difference is {largest[0]}'s, {largest[2][0]:+.4f}.")
+    return text
+
+
 def _verdict(d, sign=-1):
     """Prediction ``sign · diff > 0``, judged by its significance."""
     diff, se, z = d
@@ -752,9 +785,10 @@ def _limit_section(main, matched, dem, sweeps=None):
                  + "; ".join(f"{ENGINE_LABEL[e]} {sc} {_fmt_diff(d)}" for sc, e, d in dphi) + ".")
         sph = [d[0] for sc, e, d in dphi if sc.startswith("sphere")]
         rod = [d[0] for sc, e, d in dphi if sc.startswith("rod")]
+        rod_names = sorted({sc.split(" (")[0] for sc, e, d in dphi if sc.startswith("rod")})
         if sph and rod:
-            L.append(f" The gap is {np.mean(rod) / max(np.mean(sph), 1e-9):.1f} times larger for rod-3 "
-                     f"({np.mean(rod):+.3f}) than for spheres ({np.mean(sph):+.3f})"
+            L.append(f" The gap is {np.mean(rod) / max(np.mean(sph), 1e-9):.1f} times larger for the rods "
+                     f"({', '.join(rod_names)}: {np.mean(rod):+.3f}) than for spheres ({np.mean(sph):+.3f})"
                      + (": prediction confirmed." if np.mean(rod) > np.mean(sph) > 0 else
                         ": prediction NOT confirmed by these runs."))
         L.append("\n")
