@@ -426,9 +426,8 @@ def write_report(out, results, summary, comparison=None):
                          f"ΔZ/body = {_fmt_diff(_diff(ref, r, 'z_body'), 3)}"
                          + (f", ΔS_vert = {_fmt_diff(_diff(ref, r, 'S_vertical'), 3)}"
                             if _v(r, "S_vertical") is not None else ""))
-        for (s_, eng, n), r in sorted(dem.items()):
-            lig = dem.get((s_, "liggghts", n))
-            if s_ != sc or eng != "yade" or lig is None or not (_ok(r) and _ok(lig)):
+        for s_, n, r, lig in _engine_pairs(dem):
+            if s_ != sc:
                 continue
             lines.append(f"- YADE − LIGGGHTS (N = {n}): Δφ_bulk = {_fmt_diff(_diff(lig, r, 'phi_bulk'))}, "
                          f"ΔZ/sphere = {_fmt_diff(_diff(lig, r, 'z_sphere'), 3)}")
@@ -723,6 +722,15 @@ def _sphere_friction_series(sweeps):
     return out
 
 
+def _engine_pairs(dem):
+    """``(scene, count, yade, liggghts)`` for every scene and count that both engines ran to the
+    end, in scene order."""
+    for (sc, eng, n), r in sorted(dem.items()):
+        lig = dem.get((sc, "liggghts", n))
+        if eng == "yade" and lig is not None and _ok(r) and _ok(lig):
+            yield sc, n, r, lig
+
+
 ENGINE_AGREEMENT_SIGMA = 2.5  # |YADE - LIGGGHTS| in phi_bulk allowed, in combined standard errors
 
 
@@ -730,10 +738,7 @@ def _engine_agreement(dem):
     """One paragraph: YADE − LIGGGHTS in φ_bulk for every scene both engines ran, judged
     against :data:`ENGINE_AGREEMENT_SIGMA` combined standard errors."""
     rows = []
-    for (sc, eng, n), r in sorted(dem.items()):
-        lig = dem.get((sc, "liggghts", n))
-        if eng != "yade" or lig is None or not (_ok(r) and _ok(lig)):
-            continue
+    for sc, n, r, lig in _engine_pairs(dem):
         d = _diff(lig, r, "phi_bulk")
         if d is not None:
             rows.append((sc, n, d, len(r.get("seeds") or [None]), len(lig.get("seeds") or [None])))
@@ -777,15 +782,15 @@ def _limit_section(main, matched, dem, sweeps=None):
     for (sc, e, n), r in dem.items():
         ref = matched.get((sc, n))
         if ref is not None and _ok(r) and _ok(ref):
-            dphi.append((f"{sc} (N = {n})", e, _diff(ref, r, "phi_bulk")))
+            dphi.append((sc, n, e, _diff(ref, r, "phi_bulk")))
     if dphi:
         L.append("**P2 — no sliding, no inertia: looser than DEM, and more so for elongated bodies.** A SDBD body "
                  "stops at the first stable position on its way down; a DEM body with finite friction can still "
                  "slide and is pushed by later impacts. Measured φ_DEM − φ_SDBD (same base and count): "
-                 + "; ".join(f"{ENGINE_LABEL[e]} {sc} {_fmt_diff(d)}" for sc, e, d in dphi) + ".")
-        sph = [d[0] for sc, e, d in dphi if sc.startswith("sphere")]
-        rod = [d[0] for sc, e, d in dphi if sc.startswith("rod")]
-        rod_names = sorted({sc.split(" (")[0] for sc, e, d in dphi if sc.startswith("rod")})
+                 + "; ".join(f"{ENGINE_LABEL[e]} {sc} (N = {n}) {_fmt_diff(d)}" for sc, n, e, d in dphi) + ".")
+        sph = [d[0] for sc, n, e, d in dphi if sc.startswith("sphere")]
+        rod = [d[0] for sc, n, e, d in dphi if sc.startswith("rod")]
+        rod_names = sorted({sc for sc, n, e, d in dphi if sc.startswith("rod")})
         if sph and rod:
             L.append(f" The gap is {np.mean(rod) / max(np.mean(sph), 1e-9):.1f} times larger for the rods "
                      f"({', '.join(rod_names)}: {np.mean(rod):+.3f}) than for spheres ({np.mean(sph):+.3f})"
