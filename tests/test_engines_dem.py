@@ -282,6 +282,22 @@ def test_energy_blowup_is_detected_and_not_read_back(engine, tmp_path):
         eng.read(tmp_path, sc)
 
 
+def test_yade_floor_meets_a_body_periods_away_from_the_cell(tmp_path):
+    """Positions in a periodic cell are unwrapped and a wall box meets only the bodies above it:
+    a body that has wandered five periods from the cell still lands on the floor (with boxes of
+    half-width two periods it fell through and the run was a blow-up)."""
+    _skip_unless("yade")
+    eng = plugins.get_engine("yade")
+    sc = scene_for("sphere", "periodic", 1)
+    eng.export(sc, tmp_path, DEMSettings())
+    params = json.loads((tmp_path / "params.json").read_text())
+    params["body_offset"][0][0] += 5 * params["cell"][0]
+    (tmp_path / "params.json").write_text(json.dumps(params))
+    eng.run(sc, tmp_path, timeout=TIMEOUT)
+    packing = eng.read(tmp_path, sc)
+    assert packing.n_bodies == 1 and abs(packing.sphere_centers[0, 2] - 0.5) < 0.01, packing.sphere_centers
+
+
 def test_not_settled_is_reported(tmp_path):
     _skip_unless("liggghts")
     eng = plugins.get_engine("liggghts")

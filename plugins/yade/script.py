@@ -20,7 +20,7 @@ restitution), a clump member's contact damped with the whole clump's mass (membe
 ``discretization`` (so YADE finds centre of mass and principal axes of the union, not of the
 overlapping members), after which mass and principal moments are overwritten with the template's
 exact values and YADE's own estimate is recorded.  Periodic scenes use a periodic cell with a very
-tall z period and a fixed box larger than the cell as floor (an infinite ``utils.wall`` in a
+tall z period and a fixed box reaching 100 periods either side as floor (an infinite ``utils.wall`` in a
 periodic cell aborts the collider).  Bodies start at least one sphere radius away from every
 wall: YADE 2023.02a's periodic collider missed the floor contact of bodies whose bounds already
 overlapped such a box at the first step (they fell through).
@@ -368,7 +368,9 @@ for check in range(P["max_checks"]):
             if not all(v == v for v in O.bodies[cid].state.pos) or O.bodies[cid].state.pos[2] < P["z_lost"]
             or any(not (lo <= O.bodies[cid].state.pos[a] <= hi) for a, lo, hi in P["bounds"])]
     if lost:
-        status, message = "blowup", "lost bodies: %d left the domain (first %d)" % (len(lost), lost[0])
+        pos = O.bodies[BODIES[lost[0]][0]].state.pos
+        status, message = "blowup", ("lost bodies: %d left the domain (first %d, at x y z = %.4g %.4g %.4g m)"
+                                     % (len(lost), lost[0], pos[0], pos[1], pos[2]))
         break
     value = ke / P["ke_ref"] if crit == "ke" else ub
     thr = P["threshold"]
@@ -387,6 +389,10 @@ finish(status, message)
 '''
 
 
+#: half-width of a wall box across a periodic axis, in periods
+FLOOR_PERIODS = 100.0
+
+
 def _walls_for_yade(scene, plan, L: float, thick: float, cell):
     """Fixed boxes standing for the scene's walls (SI)."""
     walls = []
@@ -400,8 +406,12 @@ def _walls_for_yade(scene, plan, L: float, thick: float, cell):
                 center[a] = (coord - sign * thick / 2) * L
                 ext[a] = thick / 2 * L
             elif a < 2 and scene.periodic[a]:
+                # positions in a periodic cell are unwrapped: a body that has bounced or rolled
+                # across periods is met by the box only while it is above it (a rod entering ten
+                # extents above the bed wandered 2.3 periods away and fell through a box of
+                # half-width 2 periods), so the box reaches far beyond any such walk
                 center[a] = 0.5 * scene.base[a] * L
-                ext[a] = 2.0 * scene.base[a] * L          # much larger than the period
+                ext[a] = FLOOR_PERIODS * scene.base[a] * L
             else:
                 center[a] = 0.5 * span_hi[a] * L
                 ext[a] = (0.5 * span_hi[a] + 2 * thick) * L
