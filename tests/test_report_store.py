@@ -56,3 +56,18 @@ def test_store_only_reports_what_is_stored_and_runs_nothing(tmp_path):
     report = (out / "report.md").read_text()
     assert f"Partial report: 1 of {len(first['tasks'])} tasks have no result yet" in report
     assert f"`{gone}`" in report.split("## 6.")[1]
+
+
+def test_a_task_without_a_result_is_neither_passed_nor_failed(tmp_path):
+    """In a partial report the pass column of a task that has not run says so (it is not a
+    failure), and its missing time step is a dash, not ``nan``."""
+    out = tmp_path / "out"
+    assert main(["--suite", "full", "--out", str(out), "--scheduler", "none", "--store", str(tmp_path / "empty"),
+                 "--store-only", "--select", "/rod-3/n250/E1e"]) == 3
+    report = (out / "report.md").read_text()
+    rows = [line for line in report.splitlines() if line.startswith("| LIGGGHTS | rod-3 | 1e+")]
+    assert len(rows) == 5
+    for row in rows:
+        cells = [c.strip() for c in row.strip("|").split("|")]
+        assert cells[3] == "–" and cells[-2:] == ["not_run", "not run"], row
+    assert "FAIL" not in report and "nan" not in report

@@ -52,6 +52,13 @@ def _ok(r):
     return r.get("status") == "ok"
 
 
+def _pass_cell(r, passed):
+    """The pass column: a task with no result yet is neither passed nor failed."""
+    if r.get("status") == NOT_RUN:
+        return "not run"
+    return "PASS" if passed else "FAIL"
+
+
 def _series_label(r):
     e = r["task"]["engine"]
     if e == "sdbd" and r["task"].get("params", {}).get("matched"):
@@ -522,9 +529,10 @@ def write_report(out, results, summary, comparison=None):
             E = r["task"]["params"].get("E", 1e7)
             ov = ru.get("overlap_max")
             passed = _ok(r) and ov is not None and ov <= 0.05
-            add(f"| {ENGINE_LABEL[eng]} | {sc} | {E:.0e} | {ru.get('dt', float('nan')):.3g} | {ru.get('steps', '–')} | "
+            dt_cell = "–" if ru.get("dt") is None else f"{ru['dt']:.3g}"
+            add(f"| {ENGINE_LABEL[eng]} | {sc} | {E:.0e} | {dt_cell} | {ru.get('steps', '–')} | "
                 f"{'–' if ov is None else f'{ov:.2e}'} | {_fmt(_v(r, 'phi_bulk'), _e(r, 'phi_bulk'))} | "
-                f"{_t(r.get('wall_time'))} | {r['status']} | {'PASS' if passed else 'FAIL'} |")
+                f"{_t(r.get('wall_time'))} | {r['status']} | {_pass_cell(r, passed)} |")
     add("")
     ref_rs = [r for r in results if r["task"].get("group") == "refusal"]
     if ref_rs:
@@ -535,7 +543,7 @@ def write_report(out, results, summary, comparison=None):
             p = {k: v for k, v in r["task"]["params"].items() if k not in ("count", "base")}
             msg = (r.get("error") or "").replace("|", "/").replace("\n", " ")[:260]
             add(f"| {ENGINE_LABEL[r['task']['engine']]} | {p} | {r['status']} | {msg} | "
-                f"{'PASS' if r.get('passed') else 'FAIL'} |")
+                f"{_pass_cell(r, r.get('passed'))} |")
         add("")
     ex = [r for r in results if r["task"].get("group") == "extreme"]
     if ex:
@@ -573,7 +581,7 @@ def write_report(out, results, summary, comparison=None):
             add(f"| {r['task']['params'].get('case')} | {r['task']['scene']['count']} | "
                 f"{(r.get('run') or {}).get('n_spheres', '–')} | {chk} | {'; '.join(nums)} | "
                 f"{_t(r.get('wall_time'))} (+ check {_t(r.get('verify_time'))}) | "
-                f"{'PASS' if r.get('passed') and r['status'] == 'ok' else 'FAIL'} |")
+                f"{_pass_cell(r, r.get('passed') and r['status'] == 'ok')} |")
         add("")
     # SDBD scene invariants (every SDBD bed is checked)
     chk_rows = [r for r in results if r["task"]["engine"] == "sdbd" and "max_overlap" in (r.get("verify") or {})
