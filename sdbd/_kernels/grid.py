@@ -222,20 +222,24 @@ def gather(grid, lev, box, cand, start):
     nx, ny = gi[lev, 0], gi[lev, 1]
     i0, i1, j0, j1, k0, k1 = box_cells(grid, lev, box)
     n = start
-    cap = cand.idx.shape[0]
+    out_idx, out_sx, out_sy = cand.idx, cand.sx, cand.sy
+    cap = out_idx.shape[0]
     off = gi[lev, 5]
+    # read once: to LLVM a store into the candidate buffer may alias the grid's tables, so a
+    # value read from them inside the loop is loaded again at every cell
+    perx, pery, lx, ly = gi[lev, 3] != 0, gi[lev, 4] != 0, gf[lev, 6], gf[lev, 7]
     for k in range(k0, k1 + 1):
         for jj in range(j0, j1 + 1):
-            jw, sy = wrap_index(jj, ny, gi[lev, 4] != 0, gf[lev, 7])
+            jw, sy = wrap_index(jj, ny, pery, ly)
             for ii in range(i0, i1 + 1):
-                iw, sx = wrap_index(ii, nx, gi[lev, 3] != 0, gf[lev, 6])
+                iw, sx = wrap_index(ii, nx, perx, lx)
                 s = head[off + (k * ny + jw) * nx + iw]
                 while s >= 0:
                     if n >= cap:
                         return -1
-                    cand.idx[n] = s
-                    cand.sx[n] = sx
-                    cand.sy[n] = sy
+                    out_idx[n] = s
+                    out_sx[n] = sx
+                    out_sy[n] = sy
                     n += 1
                     s = nxt[s]
     return n
